@@ -41,7 +41,7 @@ def body_torque(f1: float, f2: float, arm_length: float) -> float:
 @njit(cache=True)
 def state_derivative(state: State, f1: float, f2: float, vehicle: Vehicle) -> State:
     """ds/dt for rotor forces f1, f2 held constant."""
-    x, y, vx, vy, theta, omega = state
+    _, _, vx, vy, theta, omega = state
     ux, uy = thrust_direction(theta)
     specific_thrust = (f1 + f2) / vehicle.mass
     ax = specific_thrust * ux  # eq 1, x row

@@ -59,7 +59,7 @@ class Settings(NamedTuple):
 
 @njit(cache=True)
 def _grow(buffer: np.ndarray, rows: int) -> np.ndarray:
-    bigger = np.empty((rows,) + buffer.shape[1:], dtype=buffer.dtype)
+    bigger = np.empty((rows, *buffer.shape[1:]), dtype=buffer.dtype)
     bigger[: buffer.shape[0]] = buffer
     return bigger
 

@@ -90,8 +90,11 @@ class Flight:
 
         arena, vertices, offsets = self.scenario.world().kernel_arrays()
         return clearance_series(
-            np.ascontiguousarray(self.state), self.scenario.vehicle.arm_length, arena,
-            vertices, offsets,
+            np.ascontiguousarray(self.state),
+            self.scenario.vehicle.arm_length,
+            arena,
+            vertices,
+            offsets,
         )
 
     # -- summary ------------------------------------------------------------------------

@@ -332,9 +332,7 @@ def _describe(error: ValidationError, model: type[BaseModel]) -> list[str]:
             }[kind]
             messages.append(f"{where}: must be {wanted}, got {type(value).__name__} {value!r}")
         elif kind in ("too_short", "too_long") and isinstance(value, list | tuple):
-            wanted = item.get("ctx", {}).get("max_length") or item.get("ctx", {}).get(
-                "min_length"
-            )
+            wanted = item.get("ctx", {}).get("max_length") or item.get("ctx", {}).get("min_length")
             messages.append(f"{where}: must have exactly {wanted} numbers, got {len(value)}")
         elif kind == "literal_error":
             messages.append(f"{where}: must be one of {item['ctx']['expected']}, got {value!r}")
@@ -406,7 +404,9 @@ def consistency_problems(s: Scenario) -> list[str]:
 # -- files ------------------------------------------------------------------------------
 def builtin_names() -> list[str]:
     folder = resources.files("mav2d") / "scenarios"
-    return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
+    return sorted(
+        p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml")
+    )
 
 
 def load_scenario(source: str | Path) -> Scenario:
