@@ -6,17 +6,31 @@ import math
 
 import numpy as np
 import pytest
-from reference_model import (
-    clearance,
-    controller,
-    derivatives,
-    normalise_params,
-    reference_flight,
-    rk4_step,
-    seed_params,
-    segment_arena_clearance,
-    segment_polygon_distance,
-)
+
+try:  # tests/ on sys.path (rootdir-relative import, no tests/__init__.py)
+    from reference_model import (
+        clearance,
+        controller,
+        derivatives,
+        normalise_params,
+        reference_flight,
+        rk4_step,
+        seed_params,
+        segment_arena_clearance,
+        segment_polygon_distance,
+    )
+except ImportError:  # tests is a package
+    from tests.reference_model import (
+        clearance,
+        controller,
+        derivatives,
+        normalise_params,
+        reference_flight,
+        rk4_step,
+        seed_params,
+        segment_arena_clearance,
+        segment_polygon_distance,
+    )
 
 
 @pytest.fixture(scope="module")
