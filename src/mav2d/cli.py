@@ -69,16 +69,109 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .output import write_run
 
     scenario = _resolve(args)
-    flight = simulate(scenario)
+    plan = None
+    if scenario.planning.method != "manual":
+        from .planning import plan_and_fly
+
+        plan, flight = plan_and_fly(scenario, on_try=_print_try)
+        print(format_plan(plan))
+    else:
+        flight = simulate(scenario)
     out = _default_out(scenario, args.out)
-    write_run(flight, out, plots=not args.no_plots)
+    write_run(flight, out, plots=not args.no_plots, plan=plan)
     print(format_summary(flight.summary()))
     print(f"wrote         {out}/")
     return 0
 
 
+# -- plan -------------------------------------------------------------------------------
+def add_plan(sub) -> None:
+    p = sub.add_parser(
+        "plan",
+        help="find the shortest route that keeps a clearance, and verify it by flying it",
+    )
+    p.add_argument(
+        "scenario", nargs="?", help="a scenario TOML file or built-in name (default: seed)"
+    )
+    p.add_argument("--out", help="output folder (default: mav2d-out/<name>-plan)")
+    p.add_argument(
+        "--method",
+        choices=("visibility", "grid"),
+        help="planner (default: the scenario's planning.method, or visibility if manual)",
+    )
+    p.add_argument(
+        "--clearance", type=float, help="m (default: planning.clearance, or arm + margin)"
+    )
+    p.add_argument("--no-verify", action="store_true", help="do not fly the plan")
+    p.add_argument("--no-plots", action="store_true", help="skip plan.png")
+    p.set_defaults(func=cmd_plan)
+
+
+def _print_try(number: int, t) -> None:
+    if t.min_clearance is None:
+        print(f"try {number:<9} clearance {t.clearance:.3f} m: no route")
+        return
+    outcome = f"reached at {t.arrival_time:.2f} s" if t.status == "reached" else t.status.upper()
+    verdict = "clear" if t.clear else "too close, re-plan"
+    print(
+        f"try {number:<9} clearance {t.clearance:.3f} m: {outcome}, flown clearance "
+        f"{t.min_clearance:.4f} m: {verdict}"
+    )
+
+
+def format_plan(plan) -> str:
+    r = plan.route
+    kind = "shortest" if r.method == "visibility" else "on the grid"
+    lines = [
+        f"plan          {plan.method}, clearance {plan.clearance:.3f} m (margin {plan.margin:g} m)",
+        f"route         {r.length:.4f} m {kind}; {len(plan.waypoints)} waypoints, "
+        f"{r.waypoint_length:.4f} m through them",
+    ]
+    if r.short_segments:
+        lines.append(
+            f"note          {r.short_segments} waypoint legs stay shorter than "
+            "simulation.waypoint_radius (merging them would cut into the clearance)"
+        )
+    return "\n".join(lines)
+
+
+def _toml_points(points) -> str:
+    return "[" + ", ".join(f"[{x:.6f}, {y:.6f}]" for x, y in points) + "]"
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from .output import atomic_folder, write_json
+    from .planning import plan as make_plan
+
+    scenario = _resolve(args)
+    method = args.method or (
+        scenario.planning.method if scenario.planning.method != "manual" else "visibility"
+    )
+    if args.clearance is not None and not (0 < args.clearance < float("inf")):
+        raise ScenarioError(f"--clearance: must be a finite number > 0, got {args.clearance}")
+    result = make_plan(
+        scenario,
+        method=method,
+        clearance=args.clearance,
+        verify=False if args.no_verify else None,
+        on_try=_print_try,
+    )
+    out = _default_out(scenario, args.out, "-plan")
+    with atomic_folder(out) as staging:
+        write_json(staging / "plan.json", result.to_dict())
+        if not args.no_plots:
+            from .plan_figures import save_plan_figure
+
+            save_plan_figure(result, staging / "plan.png")
+    print(f"scenario      {scenario.name}")
+    print(format_plan(result))
+    print(f"waypoints = {_toml_points(result.waypoints)}")
+    print(f"wrote         {out}/")
+    return 0
+
+
 # -- entry point ------------------------------------------------------------------------
-COMMANDS = [add_run]
+COMMANDS = [add_run, add_plan]
 
 
 def build_parser() -> argparse.ArgumentParser:

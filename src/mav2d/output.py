@@ -58,14 +58,23 @@ def write_json(path: str | Path, data: dict[str, Any]) -> None:
     Path(path).write_text(json.dumps(_jsonable(data), indent=2) + "\n")
 
 
-def write_run(flight, folder: str | Path, plots: bool = True) -> Path:
-    """Write a flight's files: telemetry.csv, summary.json, scenario.toml and Figure 3."""
+def write_run(flight, folder: str | Path, plots: bool = True, plan=None) -> Path:
+    """Write a flight's files: telemetry.csv, summary.json, scenario.toml and Figure 3;
+    with a ``plan`` (mav2d.planning.Plan) also plan.json, plan.png and summary's "plan"."""
     with atomic_folder(folder) as staging:
         flight.write_telemetry(staging / "telemetry.csv")
-        write_json(staging / "summary.json", flight.summary())
+        summary = flight.summary()
+        if plan is not None:
+            summary["plan"] = plan.to_dict()
+            write_json(staging / "plan.json", summary["plan"])
+        write_json(staging / "summary.json", summary)
         (staging / "scenario.toml").write_text(flight.scenario.to_toml())
         if plots:
             from .plots import save_figures
 
             save_figures(flight, staging)
+            if plan is not None:
+                from .plan_figures import save_plan_figure
+
+                save_plan_figure(plan, staging / "plan.png", flight)
     return Path(folder)

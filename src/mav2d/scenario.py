@@ -29,6 +29,7 @@ from pydantic import (
 )
 
 from .errors import ScenarioError
+from .planning_config import PlanningConfig
 
 MAX_STEPS = 10**8  # max_time / time_step above this is refused: no file can hang a run
 
@@ -164,6 +165,7 @@ class Scenario(_Table):
     arena: ArenaConfig = ArenaConfig()
     obstacles: tuple[ObstacleConfig, ...] = _DEFAULT_OBSTACLES
     mission: MissionConfig = MissionConfig()
+    planning: PlanningConfig = PlanningConfig()
 
     @field_validator("name")
     @classmethod
