@@ -7,14 +7,22 @@ controller, control allocation), its bi-rotor dynamics and RK4, exactly and fast
 from .engine import simulate
 from .errors import ScenarioError
 from .flight import Flight, read_telemetry
+from .planning import Plan, PlanningError, plan, plan_and_fly
 from .scenario import Scenario, load_scenario, parse_scenario, seed_scenario
+from .world import World, random_world
 
 __all__ = [
     "Flight",
+    "Plan",
+    "PlanningError",
     "Scenario",
     "ScenarioError",
+    "World",
     "load_scenario",
     "parse_scenario",
+    "plan",
+    "plan_and_fly",
+    "random_world",
     "read_telemetry",
     "seed_scenario",
     "simulate",

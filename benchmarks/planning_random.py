@@ -1,0 +1,119 @@
+"""Planning on random worlds: accuracy against an independent exact shortest route, the
+verified flights, and the time each step takes.
+
+    PYTHONPATH=src python benchmarks/planning_random.py [--worlds 50] [--obstacles 8] [--seed 1000]
+
+For each world (``mav2d.world.random_world``, rectangles and polygons, none of them in
+the repository), the visibility planner's route at the default clearance (arm length +
+margin) is compared with tests/reference_paths.py (tangent segments and true circular
+arcs, its own Dijkstra), then flown with verification. Prints one line per world and
+the totals.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from reference_paths import shortest_route
+
+from mav2d import seed_scenario
+from mav2d.planning import PlanningError, plan, route
+from mav2d.world import random_world
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--worlds", type=int, default=50)
+    parser.add_argument("--obstacles", type=int, default=8)
+    parser.add_argument("--seed", type=int, default=1000, help="first world's seed")
+    args = parser.parse_args()
+
+    base = seed_scenario().replace({"planning.method": "visibility", "mission.waypoints": []})
+    c = base.vehicle.arm_length + base.planning.margin
+    start, goal = base.mission.start, base.mission.goal
+    rows = []
+    t_plan = t_ref = t_verify = 0.0
+    plan(base)  # compile and warm up
+    print(f"clearance {c:g} m, margin {base.planning.margin:g} m, {args.obstacles} obstacles")
+    print("seed   exact[m]  route[m]  excess   waypoints  grid[m]  tries  outcome")
+    for k in range(args.worlds):
+        seed = args.seed + k
+        world = random_world(args.obstacles, seed, polygon_fraction=0.5)
+        scenario = base.replace({"obstacles": world.obstacle_tables()})
+        t0 = time.perf_counter()
+        exact, _ = shortest_route(world.obstacles, world.arena, c, start, goal)
+        t1 = time.perf_counter()
+        try:
+            found = route(scenario)
+        except PlanningError as error:
+            t_ref += t1 - t0
+            agree = "agrees" if not math.isfinite(exact) else f"DISAGREES (exact {exact:.4f})"
+            print(f"{seed}  no route ({agree}): {error}")
+            rows.append(dict(seed=seed, route=False, agree=not math.isfinite(exact)))
+            continue
+        t2 = time.perf_counter()
+        grid = route(scenario, method="grid")
+        try:
+            result = plan(scenario)
+            tries = result.tries
+            outcome = f"{tries[-1].status}, flown clearance {tries[-1].min_clearance:.4f} m"
+            verified = True
+        except PlanningError as error:
+            tries, outcome, verified = (), f"not verified: {error}", False
+        t3 = time.perf_counter()
+        t_ref += t1 - t0
+        t_plan += t2 - t1
+        t_verify += t3 - t2
+        excess = found.length / exact - 1
+        wexcess = found.waypoint_length / exact - 1
+        print(
+            f"{seed}  {exact:8.4f}  {found.length:8.4f}  {100 * excess:6.3f}%"
+            f"  {100 * wexcess:6.3f}%  {grid.length:8.4f}  {len(tries) or '-':>5}  {outcome}"
+        )
+        rows.append(
+            dict(
+                seed=seed,
+                route=True,
+                agree=math.isfinite(exact),
+                excess=excess,
+                wexcess=wexcess,
+                grid_ok=found.length <= grid.length,
+                verified=verified,
+                collided=any(t.status == "collision" for t in tries if verified),
+                reached=verified and tries[-1].status == "reached",
+                tries=len(tries),
+            )
+        )
+    routed = [r for r in rows if r["route"]]
+    verified = [r for r in routed if r["verified"]]
+    print()
+    print(f"worlds                     {len(rows)}")
+    print(f"route exists               {len(routed)} (no route: {len(rows) - len(routed)})")
+    print(f"route / no-route agree     {sum(r['agree'] for r in rows)} of {len(rows)}")
+    if routed:
+        print(f"route vs exact, max        +{100 * max(r['excess'] for r in routed):.4f} %")
+        print(f"route vs exact, min        {100 * min(r['excess'] for r in routed):+.4f} %")
+        print(f"waypoints vs exact, max    +{100 * max(r['wexcess'] for r in routed):.4f} %")
+        print(f"visibility <= grid         {sum(r['grid_ok'] for r in routed)} of {len(routed)}")
+        print(
+            f"verified (clear flight)    {len(verified)} of {len(routed)}, re-planned in "
+            f"{sum(r['tries'] > 1 for r in verified)}"
+        )
+        print(
+            f"verified flights reached   {sum(r['reached'] for r in verified)} of {len(verified)}"
+        )
+        print(
+            f"time per world             reference {1e3 * t_ref / len(routed):.1f} ms, "
+            f"plan {1e3 * t_plan / len(routed):.1f} ms, grid + verify "
+            f"{1e3 * t_verify / len(routed):.1f} ms"
+        )
+
+
+if __name__ == "__main__":
+    main()
