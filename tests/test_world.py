@@ -149,3 +149,44 @@ def test_random_world_is_reproducible_and_valid():
 def test_random_world_refuses_what_does_not_fit():
     with pytest.raises(ValueError, match="placed only"):
         random_world(50, 0, size=(1.5, 2.0), max_attempts=200)
+
+
+def _shapely_clearances(flight) -> np.ndarray:
+    world, arm = flight.scenario.world(), flight.scenario.vehicle.arm_length
+    return np.array(
+        [world.footprint_distance(x, y, th, arm) for x, y, th in flight.state[:, [0, 1, 4]]]
+    )
+
+
+def test_engine_per_step_clearance_agrees_with_shapely():
+    """The engine's running minimum (with its skipped recomputations) is shapely's minimum
+    over the recorded states, for the seed and a flight through a random world."""
+    from mav2d import plan_and_fly, simulate
+
+    seed = simulate(seed_scenario())
+    exact = _shapely_clearances(seed)
+    assert seed.summary()["min_clearance"] == pytest.approx(exact.min(), abs=1e-12)
+    world = random_world(8, 1007)
+    scenario = seed_scenario().replace(
+        {
+            "obstacles": world.obstacle_tables(),
+            "mission.waypoints": [],
+            "planning.method": "visibility",
+        }
+    )
+    _, flight = plan_and_fly(scenario)
+    exact = _shapely_clearances(flight)
+    assert flight.summary()["min_clearance"] == pytest.approx(exact.min(), abs=1e-12)
+    np.testing.assert_allclose(flight.clearance(), exact, rtol=0, atol=1e-12)
+
+
+def test_engine_collision_step_agrees_with_shapely():
+    from mav2d import simulate
+
+    # straight through obstacle 0 of the seed
+    flight = simulate(
+        seed_scenario().replace({"mission.waypoints": [], "mission.goal": [2.0, 1.5]})
+    )
+    assert flight.status == "collision"
+    exact = _shapely_clearances(flight)
+    assert exact[-1] == 0.0 and (exact[:-1] > 0.0).all()

@@ -457,6 +457,7 @@ class Plan:
         """plan.json (and the ``plan`` entry of summary.json)."""
         m = self.scenario.mission
         data: dict[str, Any] = {
+            "scenario": self.scenario.name,
             "method": self.method,
             "clearance": self.clearance,
             "margin": self.margin,
@@ -520,9 +521,11 @@ def plan(
         if not verify:
             return Plan(method, cfg.margin, found, planned)
         flight = simulate(planned)
-        d = float(flight.summary()["min_clearance"])
+        summary = flight.summary()
+        d = float(summary["min_clearance"])
         clear = flight.status == "reached" and d >= cfg.margin
-        tries.append(Try(c, found.waypoint_length, flight.status, d, flight.arrival_time, clear))
+        arrival = summary["arrival_time"]
+        tries.append(Try(c, found.waypoint_length, flight.status, d, arrival, clear))
         if on_try is not None:
             on_try(attempt + 1, tries[-1])
         if clear:
