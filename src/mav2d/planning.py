@@ -54,7 +54,7 @@ __all__ = [
     "visibility_route",
 ]
 
-MAX_GRID_CELLS = 1_000_000
+MAX_GRID_CELLS = 250_000
 _SIDE_TOL = 1e-9  # m: a point this close to a line counts as on it (tangency test)
 _TURN_TOL = 1e-9  # sine of a turn below which a border vertex is straight, not a corner
 
@@ -122,6 +122,11 @@ def no_route_reason(world: World, start, goal, clearance: float) -> str:
         return (
             f"planning: no route with clearance {clearance:.4g} m: the goal is walled in "
             "(the obstacles and walls separate it from the start even with zero clearance)"
+        )
+    if _connected(world, start, goal, clearance):  # should not happen: say so plainly
+        return (
+            f"planning: no route found with clearance {clearance:.4g} m, although the free "
+            "space joins the start and the goal; try a slightly different clearance"
         )
     lo, hi = 0.0, float(clearance)
     for _ in range(14):
@@ -231,6 +236,34 @@ def _tangent_at(u, w, prev, nxt) -> np.ndarray:
     return ~(((s1 < -_SIDE_TOL) & (s2 > _SIDE_TOL)) | ((s1 > _SIDE_TOL) & (s2 < -_SIDE_TOL)))
 
 
+def _tangent_pairs(corners, prev, nxt, block: int = 2_000_000) -> tuple[np.ndarray, np.ndarray]:
+    """The corner pairs (i < j) whose line is tangent at both corners, in blocks of rows
+    so that memory stays bounded."""
+    n = len(corners)
+    found_i, found_j = [], []
+    rows = max(1, block // max(n, 1))
+    for first in range(0, n, rows):
+        i, j = _rows_upper(first, rows, n)
+        ok = _tangent_at(corners[i], corners[j], prev[i], nxt[i])
+        i, j = i[ok], j[ok]
+        ok = _tangent_at(corners[j], corners[i], prev[j], nxt[j])
+        found_i.append(i[ok])
+        found_j.append(j[ok])
+    if not found_i:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return np.concatenate(found_i), np.concatenate(found_j)
+
+
+def _rows_upper(first: int, rows: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs (i, j), i in [first, first + rows), j > i."""
+    i = np.arange(first, min(first + rows, n))
+    counts = n - 1 - i
+    ii = np.repeat(i, counts)
+    starts = np.repeat(np.cumsum(counts) - counts, counts)
+    jj = np.arange(len(ii)) - starts + ii + 1
+    return ii, jj
+
+
 def _shortest(n_nodes: int, pos: np.ndarray, i: np.ndarray, j: np.ndarray, s: int, g: int):
     import networkx as nx
 
@@ -259,10 +292,7 @@ def visibility_route(
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     pos = np.vstack([corners, start, goal])
     s, g = n, n + 1
-    # corner to corner: tangent at both ends
-    i, j = np.triu_indices(n, 1)
-    ok = _tangent_at(pos[i], pos[j], prev[i], nxt[i]) & _tangent_at(pos[j], pos[i], prev[j], nxt[j])
-    i, j = i[ok], j[ok]
+    i, j = _tangent_pairs(corners, prev, nxt)  # corner to corner: tangent at both ends
     # start and goal to every corner (tangent there), and to each other
     k = np.arange(n)
     ends_i, ends_j = [], []
@@ -320,7 +350,7 @@ def grid_route(
     ys = ymin + (np.arange(ny_) + 0.5) * resolution
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     centres = np.column_stack([gx.ravel(), gy.ravel()])
-    cells = free.visible(centres, centres).reshape(nx_, ny_)
+    cells = free.contains_many(centres).reshape(nx_, ny_)
     ids = np.arange(nx_ * ny_).reshape(nx_, ny_)
     ii, jj = [], []
     for dx, dy in ((1, 0), (0, 1), (1, 1), (1, -1)):

@@ -297,6 +297,20 @@ class FreeSpace:
         inside = xmin - _TOUCH <= x <= xmax + _TOUCH and ymin - _TOUCH <= y <= ymax + _TOUCH
         return inside and not self.blocked.intersects(Point(x, y))
 
+    def contains_many(self, points: np.ndarray) -> np.ndarray:
+        """``contains`` for every row of an (n, 2) array."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        xmin, ymin, xmax, ymax = self.bounds
+        inside = (
+            (p[:, 0] >= xmin - _TOUCH)
+            & (p[:, 0] <= xmax + _TOUCH)
+            & (p[:, 1] >= ymin - _TOUCH)
+            & (p[:, 1] <= ymax + _TOUCH)
+        )
+        if self.blocked.is_empty or len(p) == 0:
+            return inside
+        return inside & ~shapely.intersects_xy(self.blocked, p[:, 0], p[:, 1])
+
     def visible(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """For segments a[i] -> b[i] ((n, 2) each): whether each stays in the free space
         (it may run along a border but not cross into an inflated obstacle)."""
