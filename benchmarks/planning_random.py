@@ -58,7 +58,10 @@ def main() -> None:
             rows.append(dict(seed=seed, route=False, agree=not math.isfinite(exact)))
             continue
         t2 = time.perf_counter()
-        grid = route(scenario, method="grid")
+        try:
+            grid_length = route(scenario, method="grid").length
+        except PlanningError:  # a gap narrower than the grid resolves
+            grid_length = math.inf
         try:
             result = plan(scenario)
             tries = result.tries
@@ -74,7 +77,7 @@ def main() -> None:
         wexcess = found.waypoint_length / exact - 1
         print(
             f"{seed}  {exact:8.4f}  {found.length:8.4f}  {100 * excess:6.3f}%"
-            f"  {100 * wexcess:6.3f}%  {grid.length:8.4f}  {len(tries) or '-':>5}  {outcome}"
+            f"  {100 * wexcess:6.3f}%  {grid_length:8.4f}  {len(tries) or '-':>5}  {outcome}"
         )
         rows.append(
             dict(
@@ -83,7 +86,8 @@ def main() -> None:
                 agree=math.isfinite(exact),
                 excess=excess,
                 wexcess=wexcess,
-                grid_ok=found.length <= grid.length,
+                grid_ok=found.length <= grid_length,
+                grid_none=not math.isfinite(grid_length),
                 verified=verified,
                 collided=any(t.status == "collision" for t in tries if verified),
                 reached=verified and tries[-1].status == "reached",
@@ -100,7 +104,10 @@ def main() -> None:
         print(f"route vs exact, max        +{100 * max(r['excess'] for r in routed):.4f} %")
         print(f"route vs exact, min        {100 * min(r['excess'] for r in routed):+.4f} %")
         print(f"waypoints vs exact, max    +{100 * max(r['wexcess'] for r in routed):.4f} %")
-        print(f"visibility <= grid         {sum(r['grid_ok'] for r in routed)} of {len(routed)}")
+        print(
+            f"visibility <= grid         {sum(r['grid_ok'] for r in routed)} of {len(routed)}"
+            f" (the grid found no route in {sum(r['grid_none'] for r in routed)})"
+        )
         print(
             f"verified (clear flight)    {len(verified)} of {len(routed)}, re-planned in "
             f"{sum(r['tries'] > 1 for r in verified)}"

@@ -52,6 +52,7 @@ __all__ = [
     "polyline_length",
     "route",
     "visibility_route",
+    "widest_clearance",
 ]
 
 MAX_GRID_CELLS = 250_000
@@ -128,14 +129,23 @@ def no_route_reason(world: World, start, goal, clearance: float) -> str:
             f"planning: no route found with clearance {clearance:.4g} m, although the free "
             "space joins the start and the goal; try a slightly different clearance"
         )
-    lo, hi = 0.0, float(clearance)
-    for _ in range(14):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if _connected(world, start, goal, mid) else (lo, mid)
+    widest = widest_clearance(world, start, goal, clearance)
     return (
         f"planning: no route with clearance {clearance:.4g} m: it does not fit through any "
-        f"gap between the obstacles (the widest clearance with a route is about {lo:.3f} m)"
+        f"gap between the obstacles (the widest clearance with a route is about {widest:.3f} m)"
     )
+
+
+def widest_clearance(world: World, start, goal, upper: float, iterations: int = 14) -> float:
+    """The largest clearance below ``upper`` that still joins start and goal, by bisection
+    (from below: the free space is computed with a coarser polygon about the disc)."""
+    lo, hi = 0.0, float(upper)
+    if _connected(world, start, goal, hi):
+        return hi
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _connected(world, start, goal, mid) else (lo, mid)
+    return lo
 
 
 # -- merging the fine vertices of rounded corners -------------------------------------------
@@ -521,7 +531,8 @@ def plan(
 
     A re-plan adds the shortfall (margin - flown clearance) plus half the margin (at
     least 1 cm) to the clearance; when that clearance no longer fits between the
-    obstacles, the next try halves the step. Every try, flown or not, counts towards
+    obstacles, the next try takes the widest that does (and the tries end if that is no
+    wider than the last one flown). Every try, flown or not, counts towards
     ``planning.max_tries`` and is reported. Raises PlanningError when the first plan
     finds no route, or when no try gives a clear flight.
     """
@@ -545,7 +556,10 @@ def plan(
             tries.append(Try(c, None, "no route", None, None, False, str(error)))
             if on_try is not None:
                 on_try(attempt + 1, tries[-1])
-            c = 0.5 * (flown + too_wide)
+            m = scenario.mission
+            c = widest_clearance(scenario.world(), m.start, m.goal, too_wide)
+            if c <= flown + 1e-4:  # no wider route than the one flown
+                break
             continue
         planned = _with_route(scenario, found)
         if not verify:
