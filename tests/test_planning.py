@@ -179,6 +179,22 @@ def test_verify_gives_up_after_max_tries():
         plan(planned(clearance=0.2, max_tries=1))
 
 
+def test_verify_reports_every_try_including_no_route():
+    """A 0.55 m gap: no clearance above 0.275 m fits, and the flight through the gap at
+    that clearance still comes closer than the margin, so verification gives up."""
+    gap = {"obstacles": [{"bounds": [2.0, 0.0, 2.2, 1.0]}, {"bounds": [2.0, 1.55, 2.2, 3.0]}]}
+    seen = []
+    with pytest.raises(PlanningError, match=r"planning\.verify: no clear flight") as info:
+        plan(planned(gap), on_try=lambda k, t: seen.append(t))
+    assert info.value.tries == tuple(seen)
+    statuses = [t.status for t in seen]
+    assert statuses[0] == "reached" and "no route" in statuses
+    flown = [t for t in seen if t.min_clearance is not None]
+    assert all(not t.clear for t in seen)
+    assert max(t.clearance for t in flown) == pytest.approx(0.275, abs=1e-3)
+    assert len(seen) < planned(gap).planning.max_tries  # stopped: nothing wider fits
+
+
 def test_without_verify_nothing_is_flown():
     result = plan(planned(clearance=0.3, verify=False))
     assert result.tries == () and result.flight is None and result.verified is None

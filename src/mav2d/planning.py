@@ -61,7 +61,10 @@ _TURN_TOL = 1e-9  # sine of a turn below which a border vertex is straight, not 
 
 
 class PlanningError(ScenarioError):
-    """No route (or no verified flight) exists for the scenario as given."""
+    """No route (or no verified flight) exists for the scenario as given. When
+    verification gave up, ``tries`` holds every try."""
+
+    tries: tuple = ()
 
 
 def polyline_length(points: np.ndarray) -> float:
@@ -576,11 +579,11 @@ def plan(
             return Plan(method, cfg.margin, found, planned, tuple(tries), flight)
         flown = c
         c = c + (cfg.margin - min(d, cfg.margin)) + step
-        if c >= too_wide:
+        if c >= too_wide - 1e-3:
             c = 0.5 * (flown + too_wide)
     flights = [t for t in tries if t.min_clearance is not None]
     best = max(flights, key=lambda t: (t.status == "reached", t.min_clearance))
-    raise PlanningError(
+    error = PlanningError(
         f"planning.verify: no clear flight in {len(tries)} tries (clearance "
         f"{tries[0].clearance:.3f} to {max(t.clearance for t in tries):.3f} m); the best: "
         f"{best.status} with clearance {best.clearance:.3f} m, flown footprint clearance "
@@ -590,6 +593,8 @@ def plan(
         f"{tries[0].clearance:.3f} to {max(t.clearance for t in tries):.3f} m); the best: "
         f"{best.status} with clearance {best.clearance:.3f} m"
     )
+    error.tries = tuple(tries)
+    raise error
 
 
 def plan_and_fly(scenario, **options):
