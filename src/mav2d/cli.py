@@ -33,6 +33,9 @@ def add_run(sub) -> None:
     )
     p.add_argument("--out", help="output folder (default: mav2d-out/<name>)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument(
+        "--animate", action="store_true", help="also write animation.gif (real time, 25 fps)"
+    )
     p.set_defaults(func=cmd_run)
 
 
@@ -71,14 +74,127 @@ def cmd_run(args: argparse.Namespace) -> int:
     scenario = _resolve(args)
     flight = simulate(scenario)
     out = _default_out(scenario, args.out)
-    write_run(flight, out, plots=not args.no_plots)
+    write_run(flight, out, plots=not args.no_plots, extra=_run_extras(flight, args.animate))
     print(format_summary(flight.summary()))
     print(f"wrote         {out}/")
     return 0
 
 
+def _run_extras(flight, animate: bool):
+    """legs.json (per-leg metrics) and, with --animate, animation.gif, written inside the
+    run's atomic folder."""
+
+    def extra(folder: Path) -> None:
+        from .analysis import leg_metrics
+        from .output import write_json
+
+        write_json(folder / "legs.json", {"legs": leg_metrics(flight)})
+        if animate:
+            from .animate import save_animation
+
+            save_animation(flight, folder / "animation.gif", progress=True)
+
+    return extra
+
+
+# -- animate ----------------------------------------------------------------------------
+def add_animate(sub) -> None:
+    p = sub.add_parser(
+        "animate", help="render a flight as a GIF or MP4 (from a run folder or a scenario)"
+    )
+    p.add_argument(
+        "source",
+        nargs="?",
+        metavar="SCENARIO|RUN_DIR",
+        help="a run folder (its telemetry.csv, no re-simulation) or a scenario TOML file or "
+        "built-in name (default: seed)",
+    )
+    p.add_argument(
+        "--out", help="output file (default: RUN_DIR/animation.<fmt> or mav2d-out/<name>.<fmt>)"
+    )
+    p.add_argument("--format", choices=("gif", "mp4"), help="default: from --out, else gif")
+    p.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
+    p.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        help="simulated seconds per second (default 1: real time)",
+    )
+    p.add_argument(
+        "--tilt-scale",
+        type=float,
+        default=1.0,
+        help="draw the pitch this many times larger (labelled in the frame; default 1: true)",
+    )
+    p.add_argument("--width", type=int, default=800, help="frame width in pixels (default 800)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_animate)
+
+
+def cmd_animate(args: argparse.Namespace) -> int:
+    from .animate import Track, check_options, save_animation
+    from .engine import simulate
+    from .scenario import load_scenario, seed_scenario
+
+    suffix = Path(args.out).suffix.lstrip(".").lower() if args.out else ""
+    fmt = args.format or suffix or "gif"
+    if args.format and suffix in ("gif", "mp4") and suffix != args.format:
+        raise ScenarioError(f"--out: a .{suffix} file cannot hold --format {args.format}")
+    check_options(args.fps, args.speed, fmt, args.tilt_scale, args.width)
+    if args.source and Path(args.source).is_dir():
+        track = Track.from_run(args.source)
+        out = Path(args.out) if args.out else Path(args.source) / f"animation.{fmt}"
+    else:
+        scenario = load_scenario(args.source) if args.source else seed_scenario()
+        track = Track.from_flight(simulate(scenario))
+        out = Path(args.out) if args.out else Path("mav2d-out") / f"{scenario.name}.{fmt}"
+    info = save_animation(
+        track,
+        out,
+        fmt=fmt,
+        fps=args.fps,
+        speed=args.speed,
+        tilt_scale=args.tilt_scale,
+        width=args.width,
+        progress=not args.quiet,
+    )
+    seconds = info["frames"] / info["fps"]
+    print(
+        f"wrote         {out} ({info['frames']} frames, {info['width']} x {info['height']} px, "
+        f"{seconds:.2f} s at {info['fps']:g} fps, {track.duration:.2f} s of flight)"
+    )
+    return 0
+
+
+# -- analyze ----------------------------------------------------------------------------
+def add_analyze(sub) -> None:
+    p = sub.add_parser(
+        "analyze",
+        help="loop settling times, the closed loop linearised about hover, step responses, "
+        "per-leg metrics",
+    )
+    p.add_argument(
+        "scenario", nargs="?", help="a scenario TOML file or built-in name (default: seed)"
+    )
+    p.add_argument("--out", help="output folder (default: mav2d-out/<name>-analysis)")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.set_defaults(func=cmd_analyze)
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from .analysis import analyze, format_analysis, save_analysis
+
+    scenario = _resolve(args)
+    analysis = analyze(scenario)
+    out = _default_out(scenario, args.out, "-analysis")
+    save_analysis(analysis, out, plots=not args.no_plots)
+    print(format_analysis(analysis))
+    print(f"wrote         {out}/")
+    return 0
+
+
 # -- entry point ------------------------------------------------------------------------
-COMMANDS = [add_run]
+COMMANDS = [add_run, add_analyze, add_animate]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -58,8 +58,9 @@ def write_json(path: str | Path, data: dict[str, Any]) -> None:
     Path(path).write_text(json.dumps(_jsonable(data), indent=2) + "\n")
 
 
-def write_run(flight, folder: str | Path, plots: bool = True) -> Path:
-    """Write a flight's files: telemetry.csv, summary.json, scenario.toml and Figure 3."""
+def write_run(flight, folder: str | Path, plots: bool = True, extra=None) -> Path:
+    """Write a flight's files: telemetry.csv, summary.json, scenario.toml and Figure 3;
+    ``extra(staging_folder)``, if given, adds more inside the same atomic folder."""
     with atomic_folder(folder) as staging:
         flight.write_telemetry(staging / "telemetry.csv")
         write_json(staging / "summary.json", flight.summary())
@@ -68,4 +69,6 @@ def write_run(flight, folder: str | Path, plots: bool = True) -> Path:
             from .plots import save_figures
 
             save_figures(flight, staging)
+        if extra is not None:
+            extra(staging)
     return Path(folder)
