@@ -792,10 +792,11 @@ def leg_metrics(flight, band: float = 0.05) -> list[dict[str, Any]]:
             planned_beyond = 0.0
             if j + 1 < len(route):
                 planned_beyond = max(0.0, float((route[j + 1] - b) @ u))
-            beyond = float(np.max((pos[end : after + 1] - b) @ u)) if reached[j] >= 0 else 0.0
-            over = max(0.0, beyond - planned_beyond)
-            leg["overshoot"] = over
-            leg["overshoot_percent"] = 100.0 * over / length
+            if reached[j] >= 0:
+                beyond = float(np.max((pos[end : after + 1] - b) @ u))
+                over = max(0.0, beyond - planned_beyond)
+                leg["overshoot"] = over
+                leg["overshoot_percent"] = 100.0 * over / length
         window = flags[begin:end]
         any_bound = window.any(axis=1) if len(window) else np.zeros(0, dtype=bool)
         leg["saturation_time"] = float(np.count_nonzero(any_bound) * ts)
@@ -946,9 +947,9 @@ def format_analysis(analysis: Analysis) -> str:
     att, pc = a.loops["attitude"], a.loops["position_x"]
     lines.append(
         f"report        st_AC = {_num(att.envelope_settling_time())} s, "
-        f"st_PC = {_num(pc.envelope_settling_time())} s  (ln(1/0.05) / (zeta wn), an envelope "
-        "bound, not the step response's settling time)"
+        f"st_PC = {_num(pc.envelope_settling_time())} s: ln(1/0.05) / (zeta wn), the envelope"
     )
+    lines.append("              bound, not the step response's settling time (st 5%, st 2%)")
     lines.append(
         "guidance      eq 10 gives r_cmd - r = Kg (w - r): the PC closes s^2 + K4 s + K3 Kg "
         f"(K3 Kg = {a.loops['position_x_guided'].kp:g})"
@@ -973,9 +974,8 @@ def format_analysis(analysis: Analysis) -> str:
                 sampled.remove(near)
                 lines.append(f"  {mode:<12} {_complex(z):>32} {_complex(near):>26}")
         roots = ", ".join(_complex(z) for z in lin.polynomial_roots["x"])
-        lines.append(
-            f"  analytic     x: roots of s^4 + K2 s^3 + K1 s^2 + K1 K4 s + K1 K3 Kg = {roots}"
-        )
+        lines.append("  analytic     x block: roots of s^4 + K2 s^3 + K1 s^2 + K1 K4 s + K1 K3 Kg")
+        lines.append(f"               = {roots}")
         lines.append(
             f"  Jacobian     max |A_fd - A_hand| = {lin.jacobian_error:.1e}, "
             f"max |Phi_fd - Phi_hand| = {lin.step_jacobian_error:.1e}; "
@@ -1009,7 +1009,11 @@ def format_analysis(analysis: Analysis) -> str:
             f"{_num(m['settling_time_5'], '.3f'):>8} {_num(m['settling_time_2'], '.3f'):>8}"
         )
     lines.append("")
-    lines.append(f"legs of the flight ({a.flight_status}; times from each leg's start, s)")
+    lines.append(
+        f"legs of the flight ({a.flight_status}): reached at t [s]; rise, settling from the "
+        "leg's start [s];"
+    )
+    lines.append("overshoot past the waypoint, tracking error from the planned path [m]; sat [s]")
     head = (
         f"{'leg':>3} {'to':>13} {'length':>7} {'reached':>8} {'rise':>6} {'overshoot':>10} "
         f"{'settle 5%':>9} {'track max':>9} {'rms':>7} {'sat':>5}"
