@@ -1088,7 +1088,14 @@ def step_figure(analysis: Analysis):
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 4.8))
     styles = {"design": "--", "linear": ":", "nonlinear": "-"}
     for resp in r["pitch"]:
-        ax1.plot(resp.t, np.degrees(resp.y), styles[resp.kind], lw=2, label=resp.label)
+        ax1.plot(
+            resp.t,
+            np.degrees(resp.y),
+            styles[resp.kind],
+            lw=2,
+            label=resp.label,
+            zorder=4 if resp.kind == "design" else 3,
+        )
     step = r["pitch_step_deg"]
     for band, alpha in ((0.05, 0.12), (0.02, 0.2)):
         ax1.axhspan(step * (1 - band), step * (1 + band), color="0.5", alpha=alpha, lw=0)
@@ -1109,6 +1116,7 @@ def step_figure(analysis: Analysis):
             styles[resp.kind],
             color=color,
             lw=1.8 if resp.kind != "linear" else 2.5,
+            zorder=3 if resp.kind == "linear" else 2,
             label=resp.label,
         )
     d = r["position_step"]

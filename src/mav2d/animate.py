@@ -188,10 +188,7 @@ def _even16(value: float) -> int:
 class Renderer:
     """Draws frames of one Track onto a fixed-size figure, reusing every artist."""
 
-    def __init__(self, track: Track, width: int = 800, tilt_scale: float = 1.0, fps=25, speed=1):
-        import matplotlib
-
-        matplotlib.use("Agg")
+    def __init__(self, track: Track, width: int = 800, tilt_scale: float = 1.0, speed: float = 1.0):
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
@@ -487,7 +484,7 @@ def render_frames(
     width: int = 800,
 ) -> Iterator[np.ndarray]:
     """Every frame of the animation, as (height, width, 3) uint8 arrays."""
-    renderer = Renderer(track, width=width, tilt_scale=tilt_scale, fps=fps, speed=speed)
+    renderer = Renderer(track, width=width, tilt_scale=tilt_scale, speed=speed)
     for time in frame_times(track.duration, fps, speed):
         yield renderer.draw(float(time))
 
@@ -581,7 +578,7 @@ def save_animation(
     else:
         track = Track.from_run(source)
     times = frame_times(track.duration, fps, speed)
-    renderer = Renderer(track, width=width, tilt_scale=tilt_scale, fps=fps, speed=speed)
+    renderer = Renderer(track, width=width, tilt_scale=tilt_scale, speed=speed)
     bar = None
     if progress:
         bar = Progress(len(times), stream=None if progress is True else progress)
