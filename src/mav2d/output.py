@@ -58,9 +58,10 @@ def write_json(path: str | Path, data: dict[str, Any]) -> None:
     Path(path).write_text(json.dumps(_jsonable(data), indent=2) + "\n")
 
 
-def write_run(flight, folder: str | Path, plots: bool = True, plan=None) -> Path:
+def write_run(flight, folder: str | Path, plots: bool = True, plan=None, extra=None) -> Path:
     """Write a flight's files: telemetry.csv, summary.json, scenario.toml and Figure 3;
-    with a ``plan`` (mav2d.planning.Plan) also plan.json, plan.png and summary's "plan"."""
+    with a ``plan`` (mav2d.planning.Plan) also plan.json, plan.png and summary's "plan";
+    ``extra(staging_folder)``, if given, adds more inside the same atomic folder."""
     with atomic_folder(folder) as staging:
         flight.write_telemetry(staging / "telemetry.csv")
         summary = flight.summary()
@@ -77,4 +78,6 @@ def write_run(flight, folder: str | Path, plots: bool = True, plan=None) -> Path
                 from .plan_figures import save_plan_figure
 
                 save_plan_figure(plan, staging / "plan.png", flight)
+        if extra is not None:
+            extra(staging)
     return Path(folder)
