@@ -15,10 +15,24 @@ from .errors import ScenarioError
 
 
 def _resolve(args: argparse.Namespace):
-    """The scenario named on the command line (the seed by default)."""
+    """The scenario named on the command line (the seed by default), with its ``--set``
+    overrides applied; every mistake is a ScenarioError raised before anything is written."""
+    from .overrides import apply_overrides
     from .scenario import load_scenario, seed_scenario
 
-    return load_scenario(args.scenario) if args.scenario else seed_scenario()
+    scenario = load_scenario(args.scenario) if args.scenario else seed_scenario()
+    return apply_overrides(scenario, getattr(args, "set", None) or [])
+
+
+def _add_set(p) -> None:
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a field, e.g. vehicle.mass=1.2 or control.position_kp=[0.3,0.3] "
+        "(repeatable; VALUE is a TOML value)",
+    )
 
 
 def _default_out(scenario, out: str | None, suffix: str = "") -> Path:
@@ -33,6 +47,7 @@ def add_run(sub) -> None:
     )
     p.add_argument("--out", help="output folder (default: mav2d-out/<name>)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    _add_set(p)
     p.set_defaults(func=cmd_run)
 
 
@@ -69,16 +84,87 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .output import write_run
 
     scenario = _resolve(args)
-    flight = simulate(scenario)
     out = _default_out(scenario, args.out)
-    write_run(flight, out, plots=not args.no_plots)
+    if out.exists() and not out.is_dir():
+        raise ScenarioError(f"{out}: exists and is not a folder (--out)")
+    flight = simulate(scenario)
+    try:
+        write_run(flight, out, plots=not args.no_plots)
+    except OSError as error:
+        raise ScenarioError(f"{out}: cannot write the output ({error.strerror or error})") from None
     print(format_summary(flight.summary()))
     print(f"wrote         {out}/")
     return 0
 
 
+# -- show, check, scenarios ---------------------------------------------------------------
+def add_show(sub) -> None:
+    p = sub.add_parser(
+        "show", help="print the fully resolved scenario as TOML (start a file from it)"
+    )
+    p.add_argument(
+        "scenario", nargs="?", help="a scenario TOML file or built-in name (default: seed)"
+    )
+    _add_set(p)
+    p.set_defaults(func=cmd_show)
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    sys.stdout.write(_resolve(args).to_toml())
+    return 0
+
+
+def add_check(sub) -> None:
+    p = sub.add_parser("check", help="validate scenario files without running them")
+    p.add_argument("files", nargs="+", metavar="FILE", help="scenario TOML files or built-in names")
+    p.set_defaults(func=cmd_check)
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    """Every problem of every file, one line each; exit status 2 if any."""
+    from .scenario import load_scenario
+
+    failed = False
+    for source in args.files:
+        try:
+            scenario = load_scenario(source)
+        except ScenarioError as error:
+            failed = True
+            for message in error.errors:
+                print(f"error: {_one_line(message)}", file=sys.stderr)
+        else:
+            print(f"{_one_line(source)}: OK (scenario '{scenario.name}')")
+    return 2 if failed else 0
+
+
+def add_scenarios(sub) -> None:
+    p = sub.add_parser("scenarios", help="list the built-in scenarios")
+    p.set_defaults(func=cmd_scenarios)
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    from .scenario import builtin_names, load_scenario
+
+    names = builtin_names()
+    width = max(len(n) for n in names)
+    for name in names:
+        print(f"{name:<{width}}  {_one_line(load_scenario(name).description)}")
+    return 0
+
+
 # -- entry point ------------------------------------------------------------------------
-COMMANDS = [add_run]
+COMMANDS = [add_run, add_show, add_check, add_scenarios]
+
+
+def _one_line(text: str) -> str:
+    return str(text).replace("\r", "\\r").replace("\n", "\\n")
+
+
+def _error_line(error: ScenarioError) -> str:
+    """The first problem, and how many more there are (``mav2d check`` lists them all)."""
+    more = len(error.errors) - 1
+    tail = f" (and {more} more problem{'s' if more > 1 else ''})" if more > 0 else ""
+    return f"error: {_one_line(str(error))}{tail}"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -98,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except ScenarioError as error:
-        print(f"error: {error}", file=sys.stderr)
+        print(_error_line(error), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)

@@ -9,6 +9,7 @@ field by its dotted path.
 from __future__ import annotations
 
 import difflib
+import json
 import math
 import re
 import tomllib
@@ -75,7 +76,7 @@ class ControlConfig(_Table):
     @classmethod
     def _non_negative(cls, value: tuple[float, float]) -> tuple[float, float]:
         if min(value) < 0:
-            raise ValueError(f"gains must be >= 0, got {list(value)}")
+            raise ValueError(f"must be >= 0, got {list(value)}")
         return value
 
 
@@ -104,16 +105,24 @@ class ObstacleConfig(_Table):
     bounds: tuple[Real, Real, Real, Real] | None = None
     polygon: tuple[Pair, ...] | None = None
 
+    @field_validator("bounds")
+    @classmethod
+    def _ordered(cls, b: tuple[float, ...] | None) -> tuple[float, ...] | None:
+        if b is not None and not (b[0] < b[2] and b[1] < b[3]):
+            raise ValueError(f"need xmin < xmax and ymin < ymax, got {list(b)}")
+        return b
+
+    @field_validator("polygon")
+    @classmethod
+    def _simple(cls, points: tuple | None) -> tuple | None:
+        if points is not None:
+            _check_simple_polygon(points)
+        return points
+
     @model_validator(mode="after")
     def _one_shape(self) -> ObstacleConfig:
         if (self.bounds is None) == (self.polygon is None):
             raise ValueError("give exactly one of 'bounds' or 'polygon'")
-        if self.bounds is not None:
-            b = self.bounds
-            if not (b[0] < b[2] and b[1] < b[3]):
-                raise ValueError(f"bounds: need xmin < xmax and ymin < ymax, got {list(b)}")
-        else:
-            _check_simple_polygon(self.polygon)
         return self
 
     def vertices(self) -> np.ndarray:
@@ -125,15 +134,20 @@ class ObstacleConfig(_Table):
 
 
 def _check_simple_polygon(points: tuple[tuple[float, float], ...]) -> None:
-    from shapely.geometry import Polygon
+    from shapely.geometry import MultiPoint, Polygon
+    from shapely.validation import explain_validity
 
     if len(points) < 3:
-        raise ValueError(f"polygon: needs at least 3 vertices, got {len(points)}")
+        raise ValueError(f"needs at least 3 vertices, got {len(points)}")
+    if MultiPoint(points).convex_hull.area <= 0:
+        raise ValueError("must have a non-zero area, got vertices that all lie on one line")
     shape = Polygon(points)
     if not shape.is_valid:
-        raise ValueError("polygon: must not intersect itself")
+        where = re.search(r"\[([^\]]*)\]", explain_validity(shape))
+        at = f" (at [{where.group(1).replace(' ', ', ')}])" if where else ""
+        raise ValueError(f"must not intersect itself{at}")
     if shape.area <= 0:
-        raise ValueError("polygon: must have a non-zero area")
+        raise ValueError("must have a non-zero area")
 
 
 class MissionConfig(_Table):
@@ -215,7 +229,7 @@ class Scenario(_Table):
         try:
             scenario = cls.model_validate(data)
         except ValidationError as error:
-            messages = [prefix + m for m in _describe(error, cls)]
+            messages = [prefix + m for m in _describe(error, cls, data)]
             raise ScenarioError(messages[0], messages) from None
         problems = [prefix + m for m in consistency_problems(scenario)]
         if problems:
@@ -285,61 +299,161 @@ def _model_at(model: type[BaseModel], loc: tuple) -> type[BaseModel] | None:
     return current if isinstance(current, type) and issubclass(current, BaseModel) else None
 
 
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _key_text(key: Any) -> str:
+    """A key as TOML would write it: bare if it can be, else quoted (so never a newline)."""
+    text = str(key)
+    return text if _BARE_KEY.fullmatch(text) else json.dumps(text)
+
+
 def _dotted(loc: tuple) -> str:
     text = ""
     for part in loc:
         if isinstance(part, int):
             text += f"[{part}]"
-        elif part in ("function-after", "function-before", "tagged-union"):
-            continue
         else:
-            text += ("." if text else "") + str(part)
+            text += ("." if text else "") + _key_text(part)
     return text or "scenario"
 
 
-def _describe(error: ValidationError, model: type[BaseModel]) -> list[str]:
-    messages = []
-    for item in error.errors():
-        loc = tuple(p for p in item["loc"] if not (isinstance(p, str) and "[" in p))
-        where = _dotted(loc)
-        kind = item["type"]
-        value = item.get("input")
-        if kind == "extra_forbidden":
-            owner = _model_at(model, loc[:-1])
-            hint = ""
-            if owner is not None:
-                close = difflib.get_close_matches(str(loc[-1]), list(owner.model_fields), n=1)
-                if close:
-                    hint = f"; did you mean '{close[0]}'?"
-            messages.append(f"{where}: unknown key{hint}")
-        elif kind in ("finite_number",):
-            messages.append(f"{where}: must be a finite number, got {value!r}")
-        elif kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
-            op = {
-                "greater_than": ">",
-                "greater_than_equal": ">=",
-                "less_than": "<",
-                "less_than_equal": "<=",
-            }[kind]
-            limit = next(iter(item["ctx"].values()))
-            messages.append(f"{where}: must be {op} {limit}, got {value!r}")
-        elif kind in ("float_type", "int_type", "string_type", "bool_type"):
-            wanted = {
-                "float_type": "a number",
-                "int_type": "an integer",
-                "string_type": "a string",
-                "bool_type": "true or false",
-            }[kind]
-            messages.append(f"{where}: must be {wanted}, got {type(value).__name__} {value!r}")
-        elif kind in ("too_short", "too_long") and isinstance(value, list | tuple):
-            wanted = item.get("ctx", {}).get("max_length") or item.get("ctx", {}).get("min_length")
-            messages.append(f"{where}: must have exactly {wanted} numbers, got {len(value)}")
-        elif kind == "literal_error":
-            messages.append(f"{where}: must be one of {item['ctx']['expected']}, got {value!r}")
-        else:
-            text = item["msg"].removeprefix("Value error, ")
-            messages.append(f"{where}: {text}")
-    return messages
+def _user_loc(loc: tuple, data: Any) -> tuple:
+    """``loc`` without pydantic's own tags (union members, validator names): keep the parts
+    that index into the input, and the last part (an unknown key or a missing item)."""
+    kept = []
+    node = data
+    for i, part in enumerate(loc):
+        in_dict = isinstance(node, dict) and part in node
+        in_list = isinstance(node, list | tuple) and isinstance(part, int) and part < len(node)
+        if in_dict or in_list:
+            node = node[part]
+        elif i < len(loc) - 1:
+            continue
+        kept.append(part)
+    return tuple(kept)
+
+
+def _kind(value: Any) -> str:
+    """The TOML name of a value's type, with its article."""
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, int):
+        return "an integer"
+    if isinstance(value, float):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, dict):
+        return "a table"
+    if isinstance(value, list | tuple):
+        return "an array"
+    return "a date or time"
+
+
+def _show(value: Any, limit: int = 60) -> str:
+    """A short one-line TOML-like rendering of a value, for messages."""
+    if isinstance(value, bool):
+        text = "true" if value else "false"
+    elif isinstance(value, dict):
+        text = "{" + ", ".join(f"{_key_text(k)} = {_show(v, limit)}" for k, v in value.items())
+        text += "}"
+    elif isinstance(value, list | tuple):
+        text = "[" + ", ".join(_show(v, limit) for v in value) + "]"
+    elif isinstance(value, int) and abs(value) > 10**15:
+        text = f"{value:.3e}"
+    elif not isinstance(value, int | float | str):
+        text = str(value)  # dates and times, as TOML writes them
+    else:
+        text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _got(value: Any) -> str:
+    return f"got {_kind(value)} {_show(value)}"
+
+
+# What an array-valued field must look like, by its name (every other array is a pair).
+_SHAPES = {
+    "bounds": (4, "an array of 4 numbers [xmin, ymin, xmax, ymax]"),
+    "polygon": (None, "an array of [x, y] vertices"),
+    "waypoints": (None, "an array of [x, y] points"),
+    "obstacles": (None, "an array of tables ([[obstacles]])"),
+}
+_PAIR = (2, "an array of 2 numbers [x, y]")
+
+
+def _shape(loc: tuple) -> tuple[int | None, str]:
+    """(length, description) of the array expected at ``loc``."""
+    if loc and isinstance(loc[-1], int) and len(loc) > 1 and loc[-2] in _SHAPES:
+        return _PAIR if loc[-2] != "obstacles" else (None, "a table")
+    if loc and loc[-1] in _SHAPES:
+        return _SHAPES[loc[-1]]
+    return _PAIR
+
+
+def _extra_key(model: type[BaseModel], loc: tuple) -> str:
+    owner = _model_at(model, loc[:-1])
+    if owner is None:
+        return "unknown key"
+    known = list(owner.model_fields)
+    close = difflib.get_close_matches(str(loc[-1]), known, n=1)
+    if close:
+        return f"unknown key; did you mean '{close[0]}'?"
+    return "unknown key; expected one of " + ", ".join(known)
+
+
+_COMPARE = {
+    "greater_than": ">",
+    "greater_than_equal": ">=",
+    "less_than": "<",
+    "less_than_equal": "<=",
+}
+_SCALAR = {
+    "float_type": "a number",
+    "int_type": "an integer",
+    "string_type": "a string",
+    "bool_type": "true or false",
+}
+
+
+def _message(item: dict[str, Any], model: type[BaseModel], data: Any) -> str:
+    loc = _user_loc(tuple(item["loc"]), data)
+    kind = item["type"]
+    value = item.get("input")
+    if kind == "missing" and loc and isinstance(loc[-1], int):
+        # a fixed-length array with too few items: report the array, not the hole
+        length, _ = _shape(loc[:-1])
+        return f"{_dotted(loc[:-1])}: must have exactly {length} numbers, got {len(value)}"
+    where = _dotted(loc)
+    if kind == "extra_forbidden":
+        return f"{where}: {_extra_key(model, loc)}"
+    if kind == "finite_number":
+        return f"{where}: must be a finite number, got {_show(value)}"
+    if kind in _COMPARE:
+        limit = next(iter(item["ctx"].values()))
+        return f"{where}: must be {_COMPARE[kind]} {limit:g}, got {_show(value)}"
+    if kind in _SCALAR:
+        if kind == "float_type" and isinstance(value, int) and not isinstance(value, bool):
+            return f"{where}: must be a finite number, got an integer too large for one"
+        return f"{where}: must be {_SCALAR[kind]}, {_got(value)}"
+    if kind in ("too_short", "too_long"):
+        length, text = _shape(loc)
+        if length is None:
+            return f"{where}: must be {text}, got {len(value)} items"
+        return f"{where}: must have exactly {length} numbers, got {len(value)}"
+    if kind in ("tuple_type", "list_type"):
+        return f"{where}: must be {_shape(loc)[1]}, {_got(value)}"
+    if kind in ("model_type", "model_attributes_type", "dict_type"):
+        return f"{where}: must be a table, {_got(value)}"
+    if kind == "literal_error":
+        return f"{where}: must be one of {item['ctx']['expected']}, got {_show(value)}"
+    return f"{where}: " + item["msg"].removeprefix("Value error, ")
+
+
+def _describe(error: ValidationError, model: type[BaseModel], data: Any = None) -> list[str]:
+    """One line per problem, each naming the field by its dotted path."""
+    return [_message(item, model, data) for item in error.errors()]
 
 
 # -- rules that relate several fields ----------------------------------------------------
@@ -357,14 +471,15 @@ def consistency_problems(s: Scenario) -> list[str]:
     weight = v.mass * s.environment.gravity
     if not 2 * v.rotor_force_max > weight:
         problems.append(
-            f"vehicle.rotor_force_max: two rotors ({2 * v.rotor_force_max:g} N) cannot lift "
-            f"the weight m g = {weight:g} N"
+            f"vehicle.rotor_force_max: must be > m g / 2 = {weight / 2:g} N so that two "
+            f"rotors can lift the vehicle, got {v.rotor_force_max:g}"
         )
     steps = s.simulation.max_time / s.simulation.time_step
     if steps > MAX_STEPS:
         problems.append(
-            f"simulation.max_time: max_time / time_step = {steps:.3g} steps, more than "
-            f"{MAX_STEPS:.0e}"
+            f"simulation.max_time: max_time / time_step must be at most {MAX_STEPS:.0e} "
+            f"steps, got {steps:.3g} (max_time {s.simulation.max_time:g}, "
+            f"time_step {s.simulation.time_step:g})"
         )
     arena = box(*s.arena.bounds)
     shapes = []
@@ -372,16 +487,23 @@ def consistency_problems(s: Scenario) -> list[str]:
         shape = Polygon(obstacle.vertices())
         shapes.append(shape)
         if not arena.covers(shape):
-            problems.append(f"obstacles[{i}]: must lie inside the arena {list(s.arena.bounds)}")
+            problems.append(
+                f"obstacles[{i}]: must lie inside the arena {list(s.arena.bounds)}, "
+                f"got one spanning {[round(c, 6) for c in shape.bounds]}"
+            )
 
     def place_problem(name: str, point: tuple[float, float]) -> None:
         p = Point(point)
         if not arena.contains(p):
-            problems.append(f"{name}: {list(point)} is not inside the arena")
+            problems.append(
+                f"{name}: must be inside the arena {list(s.arena.bounds)}, got {list(point)}"
+            )
             return
         for i, shape in enumerate(shapes):
             if shape.intersects(p):
-                problems.append(f"{name}: {list(point)} is inside obstacles[{i}]")
+                problems.append(
+                    f"{name}: must be outside every obstacle, got {list(point)} (in obstacles[{i}])"
+                )
                 return
 
     m = s.mission
@@ -391,13 +513,21 @@ def consistency_problems(s: Scenario) -> list[str]:
         place_problem(f"mission.waypoints[{j}]", point)
     theta = math.radians(m.initial_pitch_deg)
     cx, cy = v.arm_length * math.cos(theta), -v.arm_length * math.sin(theta)
-    footprint = LineString([(m.start[0] - cx, m.start[1] - cy), (m.start[0] + cx, m.start[1] + cy)])
+    rotors = [(m.start[0] - cx, m.start[1] - cy), (m.start[0] + cx, m.start[1] + cy)]
+    footprint = LineString(rotors)
+    shown = [[round(c, 6) for c in r] for r in rotors]
     if arena.contains(Point(m.start)):
         if not arena.contains(footprint):
-            problems.append("mission.start: the vehicle's footprint touches the arena border")
+            problems.append(
+                f"mission.start: the vehicle's footprint (rotors at {shown[0]} and {shown[1]}) "
+                f"must be inside the arena, got one touching its border"
+            )
         for i, shape in enumerate(shapes):
             if shape.intersects(footprint) and not shape.intersects(Point(m.start)):
-                problems.append(f"mission.start: the vehicle's footprint touches obstacles[{i}]")
+                problems.append(
+                    f"mission.start: the vehicle's footprint (rotors at {shown[0]} and "
+                    f"{shown[1]}) must clear every obstacle, got one touching obstacles[{i}]"
+                )
     return problems
 
 
@@ -409,18 +539,33 @@ def builtin_names() -> list[str]:
     )
 
 
+MAX_FILE_BYTES = 16 * 2**20  # a scenario file is text of a few kB; refuse anything huge
+
+
 def load_scenario(source: str | Path) -> Scenario:
-    """Read a scenario from a TOML file, or a built-in one by name (``"seed"``)."""
+    """Read a scenario from a TOML file, or a built-in one by name (``"seed"``); a file
+    of that name takes precedence over a built-in."""
     path = Path(source)
-    if not path.exists() and not path.suffix and str(source) in builtin_names():
-        text = (resources.files("mav2d") / "scenarios" / f"{source}.toml").read_text("utf-8")
-        return parse_scenario(text, str(source))
     label = str(source)
+    if not path.is_file() and not path.suffix and label in builtin_names():
+        text = (resources.files("mav2d") / "scenarios" / f"{label}.toml").read_text("utf-8")
+        return parse_scenario(text, label)
     if not path.exists():
-        raise ScenarioError(f"{label}: no such file")
+        hint = ""
+        if not path.suffix:
+            close = difflib.get_close_matches(label, builtin_names(), n=1)
+            hint = f"; did you mean the built-in '{close[0]}'?" if close else ""
+        raise ScenarioError(f"{label}: no such file or built-in scenario{hint}")
     if path.is_dir():
         raise ScenarioError(f"{label}: is a directory, not a scenario file")
+    if not path.is_file():
+        raise ScenarioError(f"{label}: is not a regular file")
     try:
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise ScenarioError(
+                f"{label}: is {path.stat().st_size} bytes, too large for a scenario file "
+                f"(at most {MAX_FILE_BYTES})"
+            )
         raw = path.read_bytes()
     except OSError as error:
         raise ScenarioError(f"{label}: cannot read ({error.strerror})") from None
@@ -438,6 +583,8 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ScenarioError(f"{source}: TOML syntax error: {error}") from None
+    except RecursionError:
+        raise ScenarioError(f"{source}: TOML nested too deeply") from None
     return Scenario.from_dict(data, source)
 
 
@@ -454,7 +601,8 @@ def to_toml(data: dict[str, Any]) -> str:
         if isinstance(value, dict):
             tables.append((key, value))
         elif key == "obstacles":
-            continue
+            if not value:
+                lines.append("obstacles = []")  # none, rather than the default ones
         else:
             lines.append(f"{key} = {_toml_value(value)}")
     for key, table in tables:
@@ -479,7 +627,24 @@ def _toml_value(value: Any) -> str:
     if isinstance(value, int | float):
         return repr(float(value)) if isinstance(value, float) else str(value)
     if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return _toml_string(value)
     if isinstance(value, list | tuple):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {type(value).__name__} to TOML")
+
+
+def _toml_string(text: str) -> str:
+    """A TOML basic string: quote, backslash and control characters escaped."""
+    out = []
+    for ch in text:
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif ch == "\n":
+            out.append("\\n")
+        elif ch == "\t":
+            out.append("\\t")
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
