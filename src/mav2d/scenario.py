@@ -453,7 +453,8 @@ def _message(item: dict[str, Any], model: type[BaseModel], data: Any) -> str:
 
 def _describe(error: ValidationError, model: type[BaseModel], data: Any = None) -> list[str]:
     """One line per problem, each naming the field by its dotted path."""
-    return [_message(item, model, data) for item in error.errors()]
+    messages = [_message(item, model, data) for item in error.errors()]
+    return list(dict.fromkeys(messages))  # a short array can report the same hole twice
 
 
 # -- rules that relate several fields ----------------------------------------------------
