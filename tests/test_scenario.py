@@ -31,6 +31,12 @@ RULES = [
     ("unknown-top-key", 'nme = "x"', "nme", "did you mean 'name'"),
     ("unknown-no-match", '[vehicle]\ncolour = "red"', "vehicle.colour", "expected one of mass"),
     ("unknown-in-obstacle", "[[obstacles]]\nbound = [1, 1, 2, 2]", "obstacles[0].bound", "bounds"),
+    (
+        "top-level-key-under-a-table",
+        "[arena]\nbounds = [0, 0, 4, 3]\nobstacles = []",
+        "arena.obstacles",
+        "above the first [table] header",
+    ),
     ("unknown-quoted-key", '[vehicle]\n"m s" = 1', 'vehicle."m s"', "unknown key"),
     # wrong types
     ("string-for-number", '[vehicle]\nmass = "1.0"', "vehicle.mass", "got a string '1.0'"),
@@ -256,6 +262,7 @@ FILE_PROBLEMS = [
     ("syntax-value", b"[vehicle]\nmass = \n", "TOML syntax error", "line 2, column 8"),
     ("syntax-duplicate", b"[vehicle]\nmass = 1.0\nmass = 2.0\n", "TOML syntax error", "line 3"),
     ("not-utf8", b'name = "caf\xe9"\n', "not UTF-8", "byte 11"),
+    ("utf16", 'name = "x"\n'.encode("utf-16"), "is UTF-16 text", "save it as UTF-8"),
     ("binary", b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR", "is a binary file", ""),
     ("deep", b"a = " + b"[" * 5000 + b"]" * 5000, "TOML nested too deeply", ""),
 ]
@@ -281,6 +288,28 @@ def test_missing_file_and_directory_are_refused(tmp_path, monkeypatch, capsys):
     assert main(["run", "sede"]) == 2
     assert "did you mean the built-in 'seed'?" in capsys.readouterr().err
     assert not (tmp_path / "mav2d-out").exists()
+
+
+def test_special_and_huge_files_are_refused(tmp_path, monkeypatch, capsys):
+    import os
+
+    import mav2d.scenario
+
+    monkeypatch.chdir(tmp_path)
+    os.mkfifo("pipe.toml")  # reading it would block: refused without opening
+    assert main(["run", "pipe.toml"]) == 2
+    assert capsys.readouterr().err == "error: pipe.toml: is not a regular file\n"
+    monkeypatch.setattr(mav2d.scenario, "MAX_FILE_BYTES", 100)
+    (tmp_path / "big.toml").write_text("# " + "x" * 200 + "\n")
+    assert main(["run", "big.toml"]) == 2
+    assert "big.toml: is 203 bytes, too large for a scenario file" in capsys.readouterr().err
+    assert not (tmp_path / "mav2d-out").exists()
+
+
+def test_a_utf8_byte_order_mark_is_accepted(tmp_path):
+    path = tmp_path / "bom.toml"
+    path.write_bytes("\ufeff[vehicle]\nmass = 1.1\n".encode())
+    assert load_scenario(path).vehicle.mass == 1.1
 
 
 def test_a_file_named_like_a_builtin_wins(tmp_path, monkeypatch):
@@ -373,17 +402,20 @@ def test_footprint_rule_uses_the_arm_length():
         Scenario.from_dict({"mission": {"start": [0.65, 1.5]}, "vehicle": {"arm_length": 0.4}})
 
 
-def test_errors_lists_every_field_problem():
-    text = "[vehicle]\nmas = 1.0\nmass = -1.0\n[control]\nposition_kp = [1, 2, 3]\n"
+def test_errors_lists_every_field_problem_in_file_order():
+    text = (
+        "[control]\nposition_kp = [1, 2, 3]\n[vehicle]\nmas = 1.0\nmass = -1.0\n"
+        "[vehical]\n[simulation]\ntime_step = nan\n"
+    )
     with pytest.raises(ScenarioError) as caught:
         parse_scenario(text, "f.toml")
-    assert sorted(caught.value.errors) == sorted(
-        [
-            "f.toml: vehicle.mas: unknown key; did you mean 'mass'?",
-            "f.toml: vehicle.mass: must be > 0, got -1.0",
-            "f.toml: control.position_kp: must have exactly 2 numbers, got 3",
-        ]
-    )
+    assert caught.value.errors == [
+        "f.toml: control.position_kp: must have exactly 2 numbers, got 3",
+        "f.toml: vehicle.mas: unknown key; did you mean 'mass'?",
+        "f.toml: vehicle.mass: must be > 0, got -1.0",
+        "f.toml: vehical: unknown key; did you mean 'vehicle'?",
+        "f.toml: simulation.time_step: must be a finite number, got nan",
+    ]
 
 
 # -- TOML out and back --------------------------------------------------------------------

@@ -184,7 +184,7 @@ class Scenario(_Table):
     def _folder_safe(cls, name: str) -> str:
         if not re.fullmatch(r"[A-Za-z0-9_-]{1,64}", name):
             raise ValueError(
-                f"must be 1-64 letters, digits, '-' or '_' (it names a folder), got {name!r}"
+                f"must be 1-64 letters, digits, '-' or '_' (it names a folder), got {_show(name)}"
             )
         return name
 
@@ -302,10 +302,13 @@ def _model_at(model: type[BaseModel], loc: tuple) -> type[BaseModel] | None:
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 
 
-def _key_text(key: Any) -> str:
-    """A key as TOML would write it: bare if it can be, else quoted (so never a newline)."""
+def _key_text(key: Any, limit: int = 40) -> str:
+    """A key as TOML would write it: bare if it can be, else quoted (so never a newline);
+    a very long one is cut short."""
     text = str(key)
-    return text if _BARE_KEY.fullmatch(text) else json.dumps(text)
+    if len(text) > limit:
+        text = text[: limit - 3] + "..."
+    return text if _BARE_KEY.fullmatch(text.removesuffix("...")) else json.dumps(text)
 
 
 def _dotted(loc: tuple) -> str:
@@ -396,6 +399,11 @@ def _extra_key(model: type[BaseModel], loc: tuple) -> str:
     owner = _model_at(model, loc[:-1])
     if owner is None:
         return "unknown key"
+    if len(loc) == 2 and loc[-1] in model.model_fields:
+        return (
+            f"unknown key; '{loc[-1]}' is a top-level key, so it goes above the first "
+            f"[table] header (below [{loc[0]}] it belongs to {loc[0]})"
+        )
     known = list(owner.model_fields)
     close = difflib.get_close_matches(str(loc[-1]), known, n=1)
     if close:
@@ -451,9 +459,26 @@ def _message(item: dict[str, Any], model: type[BaseModel], data: Any) -> str:
     return f"{where}: " + item["msg"].removeprefix("Value error, ")
 
 
+def _file_order(loc: tuple, data: Any) -> tuple[int, ...]:
+    """Where ``loc`` sits in the input (dicts keep the file's key order), for sorting."""
+    order = []
+    node = data
+    for part in loc:
+        if isinstance(node, dict) and part in node:
+            order.append(list(node).index(part))
+            node = node[part]
+        elif isinstance(node, list | tuple) and isinstance(part, int) and part < len(node):
+            order.append(part)
+            node = node[part]
+        else:
+            break
+    return tuple(order)
+
+
 def _describe(error: ValidationError, model: type[BaseModel], data: Any = None) -> list[str]:
-    """One line per problem, each naming the field by its dotted path."""
-    messages = [_message(item, model, data) for item in error.errors()]
+    """One line per problem, each naming the field by its dotted path, in file order."""
+    items = sorted(error.errors(), key=lambda item: _file_order(tuple(item["loc"]), data))
+    messages = [_message(item, model, data) for item in items]
     return list(dict.fromkeys(messages))  # a short array can report the same hole twice
 
 
@@ -570,10 +595,12 @@ def load_scenario(source: str | Path) -> Scenario:
         raw = path.read_bytes()
     except OSError as error:
         raise ScenarioError(f"{label}: cannot read ({error.strerror})") from None
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        raise ScenarioError(f"{label}: is UTF-16 text; TOML must be UTF-8 (save it as UTF-8)")
     if b"\x00" in raw:
         raise ScenarioError(f"{label}: is a binary file, not TOML")
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")  # a byte-order mark, as some editors write, is fine
     except UnicodeDecodeError as error:
         raise ScenarioError(f"{label}: not UTF-8 text (byte {error.start})") from None
     return parse_scenario(text, label)
