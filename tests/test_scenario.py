@@ -687,3 +687,17 @@ def test_an_unstable_valid_scenario_diverges():
     assert flight.status == "diverged"
     assert flight.steps < 20  # growth by |z| = 5.1 per step reaches 1e6 within a few steps
     assert np.abs(flight.state[-1]).max() > 1e6
+
+
+def test_cross_field_rules_are_judged_beside_typos_only():
+    """An unknown key feeds no rule, so the cross-field rules are still reported beside it;
+    beside a bad value they are not (they would be judged on a value nobody wrote)."""
+    with pytest.raises(ScenarioError) as caught:
+        parse_scenario("[vehicle]\nmas = 1.0\n[mission]\nstart = [1.2, 1.5]\n", "f.toml")
+    assert caught.value.errors == [
+        "f.toml: vehicle.mas: unknown key; did you mean 'mass'?",
+        "f.toml: mission.start: must be outside every obstacle, got [1.2, 1.5] (in obstacles[0])",
+    ]
+    with pytest.raises(ScenarioError) as caught:
+        parse_scenario("[vehicle]\nmass = -1.0\n[mission]\nstart = [1.2, 1.5]\n", "f.toml")
+    assert caught.value.errors == ["f.toml: vehicle.mass: must be > 0, got -1.0"]

@@ -8,6 +8,7 @@ field by its dotted path.
 
 from __future__ import annotations
 
+import copy
 import difflib
 import json
 import math
@@ -230,6 +231,7 @@ class Scenario(_Table):
             scenario = cls.model_validate(data)
         except ValidationError as error:
             messages = [prefix + m for m in _describe(error, cls, data)]
+            messages += [prefix + m for m in _problems_beside_typos(error, data)]
             raise ScenarioError(messages[0], messages) from None
         problems = [prefix + m for m in consistency_problems(scenario)]
         if problems:
@@ -457,6 +459,24 @@ def _message(item: dict[str, Any], model: type[BaseModel], data: Any) -> str:
     if kind == "literal_error":
         return f"{where}: must be one of {item['ctx']['expected']}, got {_show(value)}"
     return f"{where}: " + item["msg"].removeprefix("Value error, ")
+
+
+def _problems_beside_typos(error: ValidationError, data: Any) -> list[str]:
+    """When every field problem is an unknown key, the cross-field rules can still be
+    judged on the rest (an unknown key feeds no rule), so ``check`` reports them too."""
+    if any(item["type"] != "extra_forbidden" for item in error.errors()):
+        return []
+    rest = copy.deepcopy(data)
+    for item in error.errors():
+        node = rest
+        *path, key = _user_loc(tuple(item["loc"]), data)
+        for part in path:
+            node = node[part]
+        node.pop(key, None)
+    try:
+        return consistency_problems(Scenario.model_validate(rest))
+    except ValidationError:
+        return []
 
 
 def _file_order(loc: tuple, data: Any) -> tuple[int, ...]:
