@@ -158,3 +158,15 @@ def test_clearance_series_matches_shapely_on_the_seed(seed_flight, seed):
         seg = LineString([(x - c, y - s), (x + c, y + s)])
         expected = min([seg.distance(o) for o in obstacles] + [seg.distance(walls)])
         assert value == pytest.approx(expected, abs=1e-12)
+
+
+def test_a_recorded_flight_beyond_the_memory_budget_is_refused(seed):
+    from mav2d.engine import TELEMETRY_BUDGET_BYTES, TELEMETRY_ROW_BYTES
+
+    rows = TELEMETRY_BUDGET_BYTES // TELEMETRY_ROW_BYTES
+    s = seed.replace({"simulation.max_time": 2 * rows * 0.01})
+    with pytest.raises(mav2d.ScenarioError, match=r"^simulation\.max_time: .*GiB"):
+        mav2d.simulate(s)
+    # within the budget, a long limit is no obstacle to a flight that ends early
+    ok = seed.replace({"simulation.max_time": 0.5 * rows * 0.01})
+    assert mav2d.simulate(ok).steps == 2424

@@ -261,13 +261,31 @@ def model_records(scenario) -> tuple[Vehicle, Gains, Settings]:
     return vehicle, gains, settings
 
 
+TELEMETRY_ROW_BYTES = 8 * (6 + 5) + 4  # state, commands, tracked waypoint
+TELEMETRY_BUDGET_BYTES = 2 * 1024**3  # what one recorded flight may hold in memory
+
+
 def simulate(scenario=None):
-    """Fly a scenario (the seed when None) and return its Flight."""
+    """Fly a scenario (the seed when None) and return its Flight (telemetry kept).
+
+    A flight whose time limit could need more than TELEMETRY_BUDGET_BYTES of telemetry
+    is refused up front (a batch run, which keeps summaries only, is not limited so).
+    """
+    from .errors import ScenarioError
     from .flight import Flight
     from .scenario import seed_scenario
 
     if scenario is None:
         scenario = seed_scenario()
+    sim = scenario.simulation
+    rows = math.ceil(sim.max_time / sim.time_step) + 1
+    if rows * TELEMETRY_ROW_BYTES > TELEMETRY_BUDGET_BYTES:
+        need = rows * TELEMETRY_ROW_BYTES / 1024**3
+        raise ScenarioError(
+            f"simulation.max_time: up to {rows:.3g} telemetry rows ({need:.1f} GiB) would be "
+            f"kept, more than the {TELEMETRY_BUDGET_BYTES / 1024**3:.0f} GiB a recorded flight "
+            "may use; lower max_time or raise time_step"
+        )
     vehicle, gains, settings = model_records(scenario)
     route = scenario.route
     arena, vertices, offsets = scenario.world().kernel_arrays()
