@@ -162,8 +162,9 @@ def test_merge_close_keeps_a_fan_outside_its_circle():
 
 # -- verification -------------------------------------------------------------------------
 def test_verify_turns_a_colliding_plan_into_a_clear_flight():
-    """Clearance = arm length: the route hugs the corners and the footprint hits one."""
-    scenario = planned(clearance=0.2, margin=0.05)
+    """Clearance below the arm length (0.2 m): the route hugs the corners and the
+    footprint hits one."""
+    scenario = planned(clearance=0.15, margin=0.05)
     result = plan(scenario)
     first, last = result.tries[0], result.tries[-1]
     assert first.status == "collision" and not first.clear
@@ -181,11 +182,12 @@ def test_verify_gives_up_after_max_tries():
 
 def test_verify_reports_every_try_including_no_route():
     """A 0.55 m gap: no clearance above 0.275 m fits, and the flight through the gap at
-    that clearance still comes closer than the margin, so verification gives up."""
+    that clearance still comes closer than the 0.08 m margin (a vehicle of arm 0.2 m in
+    the middle of the gap is 0.075 m from each side), so verification gives up."""
     gap = {"obstacles": [{"bounds": [2.0, 0.0, 2.2, 1.0]}, {"bounds": [2.0, 1.55, 2.2, 3.0]}]}
     seen = []
     with pytest.raises(PlanningError, match=r"planning\.verify: no clear flight") as info:
-        plan(planned(gap), on_try=lambda k, t: seen.append(t))
+        plan(planned(gap, clearance=0.25, margin=0.08), on_try=lambda k, t: seen.append(t))
     assert info.value.tries == tuple(seen)
     statuses = [t.status for t in seen]
     assert statuses[0] == "reached" and "no route" in statuses

@@ -12,10 +12,11 @@ Engine):
    segment stays free and is tangent at both ends) with networkx A*; this is the
    shortest route up to the polygon standing in for the disc. ``"grid"`` runs A* on an
    8-connected occupancy grid, for comparison.
-3. **Waypoints**: a rounded corner is a fan of close vertices, which the guidance cannot
-   follow one by one; consecutive points closer than ``simulation.waypoint_radius`` are
-   merged by extending their neighbouring segments to where they meet (which keeps the
-   route outside the inflated obstacle), or by dropping one when the shortcut is free.
+3. **Waypoints** (``waypoints.round_corners``): a rounded corner is a fan of close
+   vertices, which the guidance cannot follow one by one; each is replaced by a chain of
+   pieces tangent to the clearance circle, at least ``simulation.waypoint_radius`` long,
+   that stays outside the inflated obstacle. The grid route's close points are merged by
+   extending their neighbouring segments to where they meet (``waypoints.merge_close``).
 4. **Verification** (``planning.verify``): fly the route with the engine; if the flight
    does not reach the goal or its footprint clearance falls below ``planning.margin``,
    plan again with a larger clearance, up to ``planning.max_tries`` flights.
@@ -35,6 +36,7 @@ import shapely
 
 from .errors import ScenarioError
 from .planning_config import PlanningConfig
+from .waypoints import merge_close, polyline_length, round_corners
 from .world import FreeSpace, World
 
 __all__ = [
@@ -65,11 +67,6 @@ class PlanningError(ScenarioError):
     verification gave up, ``tries`` holds every try."""
 
     tries: tuple = ()
-
-
-def polyline_length(points: np.ndarray) -> float:
-    points = np.asarray(points, dtype=np.float64)
-    return float(np.sum(np.hypot(*np.diff(points, axis=0).T))) if len(points) > 1 else 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -149,65 +146,6 @@ def widest_clearance(world: World, start, goal, upper: float, iterations: int = 
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if _connected(world, start, goal, mid) else (lo, mid)
     return lo
-
-
-# -- merging the fine vertices of rounded corners -------------------------------------------
-def _line_meet(p0, p1, q0, q1):
-    """Where the line p0->p1 extended forward meets the line q0->q1 extended backward,
-    with both extensions non-negative; None if they do not meet that way."""
-    d1, d2 = p1 - p0, q1 - q0
-    den = d1[0] * d2[1] - d1[1] * d2[0]
-    if abs(den) <= 1e-15 * (np.dot(d1, d1) + np.dot(d2, d2)):
-        return None
-    w = q0 - p1
-    t1 = (w[0] * d2[1] - w[1] * d2[0]) / den  # X = p1 + t1 d1
-    t2 = (w[0] * d1[1] - w[1] * d1[0]) / den  # X = q0 + t2 d2
-    if t1 < 0.0 or t2 > 0.0:
-        return None
-    return p1 + t1 * d1
-
-
-def merge_close(points: np.ndarray, free: FreeSpace, spacing: float) -> tuple[np.ndarray, int]:
-    """Merge consecutive points closer than ``spacing`` (the start and goal stay fixed).
-
-    The shortest such segment goes first. Its two ends are replaced by the point where
-    the segments before and after it meet when extended (around a convex corner these
-    extensions are supporting lines, so the route stays outside), or one end is dropped;
-    of the candidates whose new segments stay in ``free``, the shortest route wins.
-    Returns the points and the number of segments that could not be lengthened.
-    """
-    pts = [np.asarray(p, dtype=np.float64) for p in points]
-    stuck: set[int] = set()
-    while True:
-        seg = [float(np.hypot(*(pts[i + 1] - pts[i]))) for i in range(len(pts) - 1)]
-        short = [i for i in range(len(seg)) if seg[i] < spacing and i not in stuck]
-        if not short:
-            return np.array(pts).reshape(-1, 2), sum(1 for s in seg if s < spacing)
-        i = min(short, key=lambda k: seg[k])
-        n = len(pts)
-        candidates = []
-        if i >= 1 and i + 1 <= n - 2:
-            x = _line_meet(pts[i - 1], pts[i], pts[i + 1], pts[i + 2])
-            if x is not None:
-                merged = [*pts[:i], x, *pts[i + 2 :]]
-                candidates.append((merged, [(pts[i - 1], x), (x, pts[i + 2])]))
-        if i >= 1:
-            candidates.append((pts[:i] + pts[i + 1 :], [(pts[i - 1], pts[i + 1])]))
-        if i + 1 <= n - 2:
-            candidates.append((pts[: i + 1] + pts[i + 2 :], [(pts[i], pts[i + 2])]))
-        best = None
-        for new, segments in candidates:
-            a = np.array([s[0] for s in segments])
-            b = np.array([s[1] for s in segments])
-            if free.visible(a, b).all():
-                length = polyline_length(np.array(new))
-                if best is None or length < best[0]:
-                    best = (length, new)
-        if best is None:
-            stuck.add(i)
-        else:
-            pts = best[1]
-            stuck.clear()
 
 
 # -- the visibility planner ---------------------------------------------------------------
@@ -322,7 +260,7 @@ def visibility_route(
     if path is None:
         raise PlanningError(no_route_reason(world, start, goal, clearance))
     raw = pos[path]
-    points, short = merge_close(raw, free, waypoint_radius)
+    points, short = round_corners(raw, free, world.vertices, waypoint_radius)
     return Route(
         method="visibility",
         clearance=float(clearance),
