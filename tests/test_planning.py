@@ -10,7 +10,6 @@ import tomllib
 import numpy as np
 import pytest
 import shapely
-from tests.reference_paths import shortest_route
 
 from mav2d import seed_scenario
 from mav2d.cli import main
@@ -24,6 +23,7 @@ from mav2d.planning import (
     route,
 )
 from mav2d.world import random_world
+from tests.reference_paths import shortest_route
 
 SQUARE = {
     "obstacles": [{"bounds": [1.5, 1.0, 2.5, 2.0]}],
