@@ -61,6 +61,24 @@ def assert_clear_of_obstacles(points, world, c, tol=1e-9):
         assert shapely.distance(lines, poly).min() >= c - tol
 
 
+def assert_never_inside(points, world, c, spacing=None):
+    """No segment enters the region the planner forbids (the obstacles grown by the 64-gon
+    about the disc of radius c, and the arena's margin of c), touching allowed within
+    1e-9 m; with ``spacing``, consecutive points are at least that far apart."""
+    points = np.asarray(points)
+    xmin, ymin, xmax, ymax = (float(v) for v in world.arena)
+    outside = shapely.box(xmin - 1, ymin - 1, xmax + 1, ymax + 1).difference(
+        shapely.box(xmin + c, ymin + c, xmax - c, ymax - c)
+    )
+    forbidden = shapely.union(world.inflated(c), outside).buffer(-1e-9)
+    lines = shapely.linestrings(np.stack([points[:-1], points[1:]], axis=1))
+    entering = np.flatnonzero(shapely.intersects(forbidden, lines))
+    assert len(entering) == 0, f"segments {entering.tolist()} enter the inflated obstacles"
+    if spacing is not None:
+        gaps = np.hypot(*np.diff(points, axis=0).T)
+        assert gaps.min() >= spacing, f"waypoints {gaps.min():.6f} m apart < {spacing} m"
+
+
 # -- lengths against hand computations and an independent implementation ------------------
 @pytest.mark.parametrize("c", [0.2, 0.3, 0.4])
 def test_square_route_length_by_hand(c):
@@ -91,11 +109,13 @@ def test_seed_route_at_0_3_against_the_manual_one():
     exact, _ = shortest_route(world.obstacles, world.arena, 0.3, (0.5, 1.5), (3.5, 2.5))
     assert found.length == pytest.approx(4.20, abs=0.005)
     assert exact <= found.length <= exact * 1.005
+    # the waypoints flown: within 0.5 % too, never inside, at least waypoint_radius apart
+    assert exact <= found.waypoint_length <= exact * 1.005
+    assert found.short_segments == 0
+    assert_never_inside(found.points, world, 0.3, scenario.simulation.waypoint_radius)
+    assert_clear_of_obstacles(found.points, world, 0.3)
     seed = seed_scenario()
     assert polyline_length(np.vstack([seed.mission.start, seed.route])) == pytest.approx(6.0)
-    assert_clear_of_obstacles(found.points, world, 0.3)
-    gaps = np.hypot(*np.diff(found.points, axis=0).T)
-    assert gaps.min() >= scenario.simulation.waypoint_radius
 
 
 def test_seed_flight_along_the_route_is_clear():
@@ -109,10 +129,16 @@ def test_seed_flight_along_the_route_is_clear():
     np.testing.assert_array_equal(flight.route, result.route.points[1:])
 
 
-@pytest.mark.parametrize("seed", [101, 102, 103, 104, 105, 106])
-def test_random_worlds_match_the_independent_shortest_route(seed):
-    world = random_world(7, seed, polygon_fraction=0.6)
-    c = 0.25
+RANDOM_WORLDS = [(7, s, 0.25) for s in (101, 102, 103, 104, 105, 106)] + [
+    (10, s, 0.3) for s in (2000, 2008, 2020, 2047)
+]
+
+
+@pytest.mark.parametrize(("n_obstacles", "seed", "c"), RANDOM_WORLDS)
+def test_random_worlds_match_the_independent_shortest_route(n_obstacles, seed, c):
+    """The graph's route and the waypoints flown, both within 0.5 % of the exact route
+    (tangents and true arcs), never inside, the waypoints at least 0.1 m apart."""
+    world = random_world(n_obstacles, seed, polygon_fraction=0.6)
     exact, _ = shortest_route(world.obstacles, world.arena, c, (0.5, 1.5), (3.5, 2.5))
     if not math.isfinite(exact):
         with pytest.raises(PlanningError, match="no route"):
@@ -120,10 +146,10 @@ def test_random_worlds_match_the_independent_shortest_route(seed):
         return
     found = route(planned({"obstacles": world.obstacle_tables()}), clearance=c)
     assert exact * (1 - 1e-9) <= found.length <= exact * 1.005
-    assert found.waypoint_length <= exact * 1.01
-    assert_clear_of_obstacles(found.points, world, c)
+    assert exact * (1 - 1e-9) <= found.waypoint_length <= exact * 1.005
     assert found.short_segments == 0
-    assert np.hypot(*np.diff(found.points, axis=0).T).min() >= 0.1
+    assert_never_inside(found.points, world, c, spacing=0.1)
+    assert_clear_of_obstacles(found.points, world, c)
 
 
 @pytest.mark.parametrize("seed", [None, 201, 202, 203])
