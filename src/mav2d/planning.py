@@ -76,7 +76,7 @@ class Route:
     method: str  # "visibility" or "grid"
     clearance: float  # m, between the point r and every obstacle and wall
     path: np.ndarray  # (m, 2): the graph's shortest path, start to goal
-    points: np.ndarray  # (n, 2): start, waypoints, goal: ``path`` with close points merged
+    points: np.ndarray  # (n, 2): start, waypoints, goal: ``path`` with its corners rounded
     length: float  # m, of ``path``: the planned route
     waypoint_length: float  # m, of ``points``: what the guidance is given to fly
     free: FreeSpace

@@ -5,27 +5,39 @@ for the clearance disc: a fan of vertices 2 R sin(pi/64) apart (3 cm at 0.3 m), 
 than ``simulation.waypoint_radius`` w, so the guidance would skip them. Each such
 **corner** (a run of route vertices on the polygon about one obstacle vertex o, turning
 by phi between its two straight legs) is replaced here by a short polyline that stays
-outside the inflated obstacle and has its vertices at least w apart. With
-R = r / cos(pi/64), the radius of the circle through the 64-gon's vertices (so a line
-tangent to it, at a normal inside o's normal cone, supports the inflated obstacle) and
-beta = 2 atan(w / 2R), the angle a tangent piece of length w subtends at o:
+outside the inflated obstacle and has its vertices at least w apart. Let
+R = r / cos(pi/64), the radius of the circle through the 64-gon's vertices: a line
+tangent to that circle, with its normal between the two legs' normals (inside o's normal
+cone), supports the inflated obstacle. Let beta = 2 atan(w / 2R), the angle at o of a
+piece of length w tangent to the circle at its midpoint. The options, for each corner:
 
-* the **tangent chain** (the usual choice): n_c + 1 vertices, n_c = floor(phi / beta),
-  at radius sqrt(R^2 + w^2/4) about o and beta apart in angle, centred on the arc. Each
-  piece between them is tangent to the circle of radius R at its midpoint and exactly
-  w long; the end vertices lie just outside the legs' lines, so the legs bend outward
-  by a hair. Per corner it is within about 0.2 % of the shortest polyline with that
-  spacing (checked numerically against a constrained optimisation).
-* the **circumscribed polyline** with n <= n_c equal pieces of 2R tan(phi/2n) >= w, its
-  end vertices on the legs (n = 1 is the legs' meeting point). Excess over the arc about
-  r phi^3 / (12 n^2).
+* **tangent chains** (``tangent_chain``): m pieces tangent to the circle at the angles
+  psi + k beta, so the m - 1 pieces between them are exactly w long and their vertices
+  at radius sqrt(R^2 + w^2/4). A *free* end stops half a piece before its tangent point,
+  just outside its leg's line (the leg bends outward by a hair); a *pinned* end runs on
+  to the leg's line. For each m near phi / beta and each choice of ends, psi is chosen
+  (``best_chain``: a coarse and a fine search) to make the route from the vertex before
+  the corner to the one after shortest. The best is usually the chain of
+  floor(phi / beta) + 1 pieces with free ends, centred on the arc: on lone corners of
+  37, 70 and 120 deg its excess over the arc is within 0.2 % of that of the shortest
+  polyline with as many vertices and that spacing (found by constrained numerical
+  optimisation while writing this). A leg that is an inner tangent (the next
+  corner turns the other way, so its obstacle lies on the other side) must stay pinned:
+  bending it outward from one obstacle would bend it into the other.
+* **circumscribed polylines** (``circumscribed``): n <= phi / beta equal pieces of
+  2R tan(phi/2n) >= w, their end vertices on the legs (n = 1 is where the legs meet);
+  excess over the arc about r phi^3 / (12 n^2).
+* the raw fan itself, when the polygon's sides are already at least w long.
 
-Both only touch the circle of radius R, so they stay outside the inflated obstacle
-about o. Every candidate is checked against the free space (no segment may cross into
-an inflated obstacle or leave the shrunk arena) and the spacing, also across the legs
-to the neighbouring corners; a corner that fails takes its next candidate (by length),
-and a corner with none left keeps its raw vertices, which ``merge_close`` then merges
-by extending the neighbouring segments (the old way, always outside).
+Every option stays outside the inflated obstacle about o (chains and circumscribed
+polylines touch the circle of radius R at most, the raw fan runs along the 64-gon) and
+turns only the corner's way. The options are sorted by length;
+then every segment of the whole route is checked with shapely against the free space
+(no segment may cross into an inflated obstacle or leave the shrunk arena) and for the
+spacing, also across the legs to the neighbouring corners. A corner next to a failing
+segment takes its next option (of the two corners there, the one it costs less), and a
+corner with none left keeps its raw vertices, which ``merge_close`` then merges by
+extending the neighbouring segments (always outside, but one vertex per corner).
 """
 
 from __future__ import annotations
@@ -252,7 +264,8 @@ def candidates(
     """
     beta = chain_angle(corner.radius, spacing * (1.0 + _SPACING_MARGIN))
     n_c = math.floor(corner.phi / beta)  # the most equal pieces of at least ``spacing``
-    # the finest few (coarser ones are longer, but reach farther along the legs) and one
+    # the finest few and the single vertex (coarser ones are longer, but reach farther
+    # along the legs, which helps when the next corner is close)
     options = [circumscribed(corner, n) for n in sorted({1, *range(max(n_c - 2, 1), n_c + 1)})]
     for p_in in (True,) if pin_in else (True, False):
         for p_out in (True,) if pin_out else (True, False):
