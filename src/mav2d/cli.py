@@ -77,8 +77,54 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- sweep ------------------------------------------------------------------------------
+def add_sweep(sub) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="fly many variations of a scenario (grid or Monte Carlo) and summarise them",
+        description="Fly one vehicle per grid point and/or random draw, in parallel, and "
+        "write results.parquet (or .csv), sweep.json and figures.",
+    )
+    p.add_argument(
+        "scenario", nargs="?", help="a scenario TOML file or built-in name (default: seed)"
+    )
+    p.add_argument(
+        "--grid",
+        action="append",
+        metavar="FIELD=START:STOP:COUNT",
+        help="evenly spaced values of a field; several grids form their product",
+    )
+    p.add_argument(
+        "--random",
+        action="append",
+        metavar="FIELD=DIST",
+        help="random values of a field: normal(MU,SIGMA) or uniform(LO,HI)",
+    )
+    p.add_argument(
+        "--samples", type=int, help="random draws (per grid point with a grid; default 100)"
+    )
+    p.add_argument("--seed", type=int, help="seed of the random draws (default 0)")
+    p.add_argument("--out", help="output folder (default: mav2d-out/<name>-sweep)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask cluster")
+    p.add_argument("--threads", type=int, help="local threads (default: all cores)")
+    p.add_argument(
+        "--format", default="auto", choices=("auto", "parquet", "csv"), help="results table"
+    )
+    p.add_argument("--paths", type=int, default=40, help="flights drawn in paths.png (0: none)")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import run_sweep
+
+    scenario = _resolve(args)
+    return run_sweep(args, scenario, _default_out(scenario, args.out, "-sweep"))
+
+
 # -- entry point ------------------------------------------------------------------------
-COMMANDS = [add_run]
+COMMANDS = [add_run, add_sweep]
 
 
 def build_parser() -> argparse.ArgumentParser:
