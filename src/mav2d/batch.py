@@ -290,7 +290,11 @@ def resolve_field(key: Any) -> tuple[str, str | None]:
         raise ScenarioError(f"variations: field names must be strings, got {key!r}")
     match = _KEY.match(key)
     if match is None:
-        raise ScenarioError(f"{key}: not a dotted field name like 'vehicle.mass'")
+        raise (
+            _unknown(key, key)
+            if key.startswith("obstacles")
+            else ScenarioError(f"{key}: not a dotted field name like 'vehicle.mass'")
+        )
     dotted, index = match["field"], match["index"]
     if dotted not in _PAIR_FIELDS and dotted not in _SCALAR_FIELDS:
         raise _unknown(key, dotted)
@@ -428,7 +432,8 @@ def _check_consistency(scenario: Scenario, varied: Variations) -> None:
         fail(
             ~(fmin < fmax),
             lambda j: (
-                f"vehicle.rotor_force_min: must be < rotor_force_max ({fmax[j]}), got {fmin[j]}"
+                "vehicle.rotor_force_min: must be < rotor_force_max "
+                f"({float(fmax[j])}), got {float(fmin[j])}"
             ),
         )
     if touched("vehicle.mass", "environment.gravity", "vehicle.rotor_force_max"):
@@ -457,12 +462,12 @@ def _check_consistency(scenario: Scenario, varied: Variations) -> None:
     x, y = get("mission.start[0]"), get("mission.start[1]")
     fail(
         ~contains_xy(arena, x, y),
-        lambda j: f"mission.start: {[x[j], y[j]]} is not inside the arena",
+        lambda j: f"mission.start: {[float(x[j]), float(y[j])]} is not inside the arena",
     )
     for i, shape in enumerate(shapes):
         fail(
             intersects_xy(shape, x, y),
-            lambda j, i=i: f"mission.start: {[x[j], y[j]]} is inside obstacles[{i}]",
+            lambda j, i=i: f"mission.start: {[float(x[j]), float(y[j])]} is inside obstacles[{i}]",
         )
     theta = get("mission.initial_pitch_deg") * DEG
     lines = linestrings(_footprints(x, y, theta, get("vehicle.arm_length")))
