@@ -33,6 +33,7 @@ _GRID = re.compile(rf"^{_NUMBER}:{_NUMBER}:\s*(\d+)\s*$")
 _RANDOM = re.compile(rf"^\s*(normal|uniform)\s*\({_NUMBER},{_NUMBER}\)\s*$")
 DISTRIBUTIONS = {"normal": ("mu", "sigma"), "uniform": ("lo", "hi")}
 MAX_VEHICLES = 10**8
+CONNECT_TIMEOUT = "10s"  # to reach a Dask scheduler
 
 
 @dataclass(frozen=True)
@@ -316,15 +317,15 @@ class ProgressBar:
         self.width = width
         self.started = time.perf_counter()
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self._next_line = 0.1
+        self._next_line = 1  # next tenth to report
 
     def __call__(self, done: int, total: int | None = None) -> None:
         total = total or self.total
         fraction = done / total if total else 1.0
-        if not self.tty and fraction < self._next_line and done < total:
+        tenths = 10 * done // total if total else 10
+        if not self.tty and tenths < self._next_line and done < total:
             return
-        while self._next_line <= fraction:
-            self._next_line += 0.1
+        self._next_line = tenths + 1
         elapsed = time.perf_counter() - self.started
         rate = done / elapsed if elapsed > 0 else 0.0
         eta = (total - done) / rate if rate > 0 else math.inf
@@ -402,7 +403,7 @@ def connect(address: str):
     except ImportError:
         raise ScenarioError('--scheduler: needs Dask (pip install "mav2d[dask]")') from None
     try:
-        return Client(address, timeout="10s")
+        return Client(address, timeout=CONNECT_TIMEOUT)
     except (OSError, TimeoutError, ValueError) as error:
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise ScenarioError(f"--scheduler {address}: cannot connect ({reason})") from None
