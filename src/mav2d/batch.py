@@ -40,6 +40,7 @@ from .engine import Settings, fly
 from .errors import ScenarioError
 from .flight import STATE_COLUMNS, Flight
 from .scenario import MAX_STEPS, ControlConfig, Scenario, seed_scenario
+from .world import footprint_clearance
 
 # -- the per-vehicle parameter row ---------------------------------------------------------
 # (column name, scenario field, component of a pair or None, degrees -> radians)
@@ -457,29 +458,56 @@ def _check_consistency(scenario: Scenario, varied: Variations) -> None:
         )
     if not touched("mission.start", "mission.initial_pitch_deg", "vehicle.arm_length"):
         return
+    # Placement rules (shapely, as the scenario checks them), only for the vehicles whose
+    # footprint comes within 1 um of a wall or an obstacle: the others pass them all.
+    x, y = get("mission.start[0]"), get("mission.start[1]")
+    theta = get("mission.initial_pitch_deg") * DEG
+    arm = get("vehicle.arm_length")
+    arena_array, vertices, offsets = scenario.world().kernel_arrays()
+    clearance = _footprint_clearances(x, y, theta, arm, arena_array, vertices, offsets)
+    near = np.flatnonzero(~(clearance > _PLACEMENT_MARGIN))
+    if near.size == 0:
+        return
     arena = box(*scenario.arena.bounds)
     shapes = [Polygon(o.vertices()) for o in scenario.obstacles]
-    x, y = get("mission.start[0]"), get("mission.start[1]")
+
+    def mask(values: np.ndarray) -> np.ndarray:
+        full = np.zeros(n, dtype=bool)
+        full[near] = values
+        return full
+
+    xn, yn = x[near], y[near]
     fail(
-        ~contains_xy(arena, x, y),
+        mask(~contains_xy(arena, xn, yn)),
         lambda j: f"mission.start: {[float(x[j]), float(y[j])]} is not inside the arena",
     )
     for i, shape in enumerate(shapes):
         fail(
-            intersects_xy(shape, x, y),
+            mask(intersects_xy(shape, xn, yn)),
             lambda j, i=i: f"mission.start: {[float(x[j]), float(y[j])]} is inside obstacles[{i}]",
         )
-    theta = get("mission.initial_pitch_deg") * DEG
-    lines = linestrings(_footprints(x, y, theta, get("vehicle.arm_length")))
+    lines = linestrings(_footprints(xn, yn, theta[near], arm[near]))
     fail(
-        ~contains(arena, lines),
+        mask(~contains(arena, lines)),
         lambda j: "mission.start: the vehicle's footprint touches the arena border",
     )
     for i, shape in enumerate(shapes):
         fail(
-            intersects(shape, lines),
+            mask(intersects(shape, lines)),
             lambda j, i=i: f"mission.start: the vehicle's footprint touches obstacles[{i}]",
         )
+
+
+_PLACEMENT_MARGIN = 1e-6  # m; computed clearances are exact to ~1e-15 m
+
+
+@njit(cache=True)
+def _footprint_clearances(x, y, theta, arm, arena, vertices, offsets) -> np.ndarray:
+    """The exact footprint clearance of every vehicle's initial pose."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[i] = footprint_clearance(x[i], y[i], theta[i], arm[i], arena, vertices, offsets)
+    return out
 
 
 @njit(cache=True)
@@ -754,10 +782,26 @@ class Telemetry:
 def _times(k: np.ndarray, dt: np.ndarray | float) -> np.ndarray:
     """round(int(k) * dt, 10) as Flight.summary computes it (NaN where k < 0), evaluated
     once per distinct (k, dt) with Python's own round."""
-    k = np.asarray(k, dtype=np.int64)
-    pairs = np.column_stack([k.astype(np.float64), np.broadcast_to(dt, k.shape)])
-    unique, inverse = np.unique(pairs, axis=0, return_inverse=True)
-    values = np.array([round(int(a) * float(b), 10) if a >= 0 else math.nan for a, b in unique])
+    k = np.asarray(k).astype(np.int64)
+    if k.size == 0:
+        return np.empty(0)
+    low = int(k.min())
+    span = int(k.max()) - low + 1
+    if np.ndim(dt) == 0 and span <= 4 * k.size + 1024:  # a lookup table over the range
+        present = np.flatnonzero(np.bincount(k - low, minlength=span)) + low
+        table = np.full(span, math.nan)
+        table[present - low] = [
+            round(int(a) * float(dt), 10) if a >= 0 else math.nan for a in present
+        ]
+        return table[k - low]
+    if np.ndim(dt) == 0:
+        unique, inverse = np.unique(k, return_inverse=True)
+        pairs = [(int(a), float(dt)) for a in unique]
+    else:  # one integer key per distinct (k, dt)
+        steps, dts = np.unique(dt, return_inverse=True)
+        unique, inverse = np.unique(dts.astype(np.int64) * span + (k - low), return_inverse=True)
+        pairs = [(int(u % span) + low, float(steps[u // span])) for u in unique]
+    values = np.array([round(a * b, 10) if a >= 0 else math.nan for a, b in pairs])
     return values[inverse.reshape(-1)]
 
 
