@@ -83,7 +83,7 @@ def position_controller(
     return fx, fy, x_saturated, y_saturated
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # no zero divisor: IEEE result, no check
 def pitch_command(fx: float, fy: float) -> float:
     """theta_cmd = atan(e1' F / e2' F) (eq 8); Fy >= 2 fmin > 0 after eq 7."""
     return math.atan(fx / fy)
@@ -106,7 +106,7 @@ def attitude_controller(
     return saturate(tau, -tau_max, tau_max)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # no zero divisor: IEEE result, no check
 def allocation(fc: float, tau: float, arm_length: float) -> tuple[float, float]:
     """[f1, f2] = [[1/2, 1/(2l)], [1/2, -1/(2l)]] [fc, tau] (eq 9)."""
     return 0.5 * fc + tau / (2.0 * arm_length), 0.5 * fc - tau / (2.0 * arm_length)

@@ -38,7 +38,7 @@ def body_torque(f1: float, f2: float, arm_length: float) -> float:
     return (f1 - f2) * arm_length
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # no zero divisor: IEEE result, no check
 def state_derivative(state: State, f1: float, f2: float, vehicle: Vehicle) -> State:
     """ds/dt for rotor forces f1, f2 held constant."""
     _, _, vx, vy, theta, omega = state

@@ -166,7 +166,7 @@ def fly(
 
         # 2. collision: exact walls, obstacles only where their bound allows contact
         nax, nay, nbx, nby = rotor_positions(s[0], s[1], s[4], arm)
-        moved = max(math.hypot(nax - ax, nay - ay), math.hypot(nbx - bx, nby - by))
+        moved = math.sqrt(max((nax - ax) ** 2 + (nay - ay) ** 2, (nbx - bx) ** 2 + (nby - by) ** 2))
         moved = moved * (1.0 + _BOUND_SLACK) + 1e-15
         ax, ay, bx, by = nax, nay, nbx, nby
         clearance = segment_arena_clearance(ax, ay, bx, by, arena)

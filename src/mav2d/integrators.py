@@ -30,7 +30,7 @@ def euler_step(state: State, f1: float, f2: float, vehicle: Vehicle, dt: float) 
     return _axpy(state, dt, state_derivative(state, f1, f2, vehicle))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # no zero divisor: IEEE result, no check
 def rk4_step(state: State, f1: float, f2: float, vehicle: Vehicle, dt: float) -> State:
     """Classic Runge-Kutta: the whole state (theta included) advanced at every stage."""
     k1 = state_derivative(state, f1, f2, vehicle)

@@ -209,18 +209,20 @@ def histogram_figure(result: BatchResult, plan: SweepPlan | None) -> Figure:
     arrival = result["arrival_time"]
     reached = arrival[np.isfinite(arrival)]
     if reached.size:
-        lo, hi = np.quantile(reached, [0.005, 0.995])  # a few stragglers would squash the rest
-        if hi <= lo:
-            lo, hi = reached.min(), reached.max()
-        outside = int(np.sum((reached < lo) | (reached > hi)))
-        label = f"{outside} flights outside the range shown" if outside else None
-        ax.hist(
-            reached,
-            bins=50,
-            range=(lo, hi) if hi > lo else None,
-            color=OUTCOME_COLORS["reached"],
-            label=label,
-        )
+        values, counts = np.unique(reached, return_counts=True)
+        if values.size <= 60:  # arrival times are multiples of Ts: one bar per value
+            width = 0.8 * (np.diff(values).min() if values.size > 1 else 1.0)
+            ax.bar(values, counts, width=width, color=OUTCOME_COLORS["reached"])
+        else:
+            lo, hi = np.quantile(reached, [0.005, 0.995])  # stragglers would squash the rest
+            outside = int(np.sum((reached < lo) | (reached > hi))) if hi > lo else 0
+            ax.hist(
+                reached,
+                bins=50,
+                range=(lo, hi) if hi > lo else None,
+                color=OUTCOME_COLORS["reached"],
+                label=f"{outside} flights outside the range shown" if outside else None,
+            )
         for q, style in ((0.5, "-"), (0.95, "--")):
             value = np.quantile(reached, q)
             ax.axvline(value, color="k", ls=style, lw=1, label=f"{int(q * 100)} %: {value:.2f} s")

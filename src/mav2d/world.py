@@ -18,7 +18,7 @@ from numba import njit
 from .dynamics import rotor_positions
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # no zero divisor: IEEE result, no check
 def point_segment_distance(px: float, py: float, ax: float, ay: float, bx: float, by: float):
     """Euclidean distance from point p to the segment [a, b]."""
     dx = bx - ax
@@ -50,7 +50,7 @@ def segments_cross(ax, ay, bx, by, cx, cy, dx, dy) -> bool:
     )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # no zero divisor: IEEE result, no check
 def point_in_polygon(px: float, py: float, vertices: np.ndarray, start: int, stop: int) -> bool:
     """Even-odd ray casting over vertices[start:stop] (a closed ring, last edge implied)."""
     inside = False
