@@ -614,7 +614,7 @@ def _chunks(n: int, size: int) -> list[tuple[int, int]]:
     return [(lo, min(lo + size, n)) for lo in range(0, n, size)]
 
 
-def default_chunk_size(n: int, client: Any = None) -> int:
+def default_chunk_size(n: int) -> int:
     """About 64 chunks (a smooth progress bar), 256 to 16384 vehicles each."""
     return int(min(16384, max(256, math.ceil(n / 64))))
 
@@ -667,9 +667,10 @@ def simulate_batch(
     ``keep="summary"`` keeps every summary figure of each flight; ``keep="telemetry"``
     also keeps every time series (refused with a ScenarioError when it needs more than
     ``memory_budget`` bytes). With a Dask ``client`` the batch runs in chunks on its
-    cluster; otherwise locally on ``threads`` threads (default all cores). The results do
-    not depend on where or in how many chunks it ran. ``progress(done, total)`` is called
-    after each chunk.
+    cluster (each task on ``threads`` threads of its worker, default all its cores);
+    otherwise locally, chunk after chunk, on ``threads`` threads (default all cores). The
+    results do not depend on where or in how many chunks it ran. ``progress(done, total)``
+    is called after each chunk.
     """
     if scenario is None:
         scenario = seed_scenario()
@@ -680,7 +681,7 @@ def simulate_batch(
         raise ScenarioError(f"threads: must be an integer from 1 to {limit}, got {threads!r}")
     varied = parse_variations(scenario, variations)
     n = len(varied)
-    size = int(chunk_size) if chunk_size else default_chunk_size(n, client)
+    size = int(chunk_size) if chunk_size else default_chunk_size(n)
     if size < 1:
         raise ScenarioError(f"chunk_size: must be >= 1, got {chunk_size!r}")
     job = Job.of(scenario, varied.columns)
@@ -694,6 +695,8 @@ def simulate_batch(
         if progress:
             progress(done, n)
 
+    if client is None:
+        run_chunk(job, varied.values[:1], threads)  # compile, or load the cache, off the clock
     started = time.perf_counter()
     parts = _map(
         run_chunk,
@@ -970,7 +973,7 @@ class BatchResult:
         try:
             import pandas as pd
         except ImportError:
-            raise ImportError("to_pandas() needs pandas: pip install pandas") from None
+            raise ImportError('to_pandas() needs pandas: pip install "mav2d[pandas]"') from None
         return pd.DataFrame(self.columns())
 
     def write_csv(self, path: str | Path) -> Path:
