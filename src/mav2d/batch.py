@@ -71,7 +71,6 @@ PARAMETERS: tuple[tuple[str, str, int | None, bool], ...] = (
     ("mission.initial_rate_deg_s", "mission.initial_rate_deg_s", None, True),
 )
 COLUMN = {name: i for i, (name, *_rest) in enumerate(PARAMETERS)}
-N_PARAMETERS = len(PARAMETERS)
 _STATE0 = COLUMN["mission.start[0]"]  # the initial state is the last six columns
 # Diagonal gains: one number means both axes, as in a scenario file.
 DIAGONAL_PAIRS = ("control.position_kp", "control.position_kd", "control.guidance_gain")
@@ -128,7 +127,7 @@ def vehicle_records(row: np.ndarray, integrator: int, continue_on_collision: boo
     vehicle = Vehicle(row[0], row[1], row[2], row[3], row[4], row[5], row[6])
     gains = Gains(row[7], row[8], row[9], row[10], row[11], row[12], row[13], row[14])
     settings = Settings(row[15], row[16], row[17], integrator, continue_on_collision)
-    return vehicle, gains, settings, row[18:24]
+    return vehicle, gains, settings, row[_STATE0 : _STATE0 + 6]
 
 
 @njit(cache=True)
