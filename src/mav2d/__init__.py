@@ -6,6 +6,7 @@ controller, control allocation), its bi-rotor dynamics and RK4, exactly and fast
 
 from .analysis import analyze, leg_metrics
 from .animate import save_animation
+from .batch import BatchResult, read_table, simulate_batch
 from .engine import simulate
 from .errors import ScenarioError
 from .flight import Flight, read_telemetry
@@ -14,6 +15,7 @@ from .scenario import Scenario, load_scenario, parse_scenario, seed_scenario
 from .world import World, random_world
 
 __all__ = [
+    "BatchResult",
     "Flight",
     "Plan",
     "PlanningError",
@@ -27,9 +29,11 @@ __all__ = [
     "plan",
     "plan_and_fly",
     "random_world",
+    "read_table",
     "read_telemetry",
     "save_animation",
     "seed_scenario",
     "simulate",
+    "simulate_batch",
 ]
 __version__ = "0.1.0"
