@@ -133,3 +133,16 @@ def test_a_table_value_is_merged_into_the_loaded_table():
 def test_no_overrides_is_the_same_object():
     seed = seed_scenario()
     assert apply_overrides(seed, []) is seed
+
+
+def test_replace_shares_the_override_paths():
+    from mav2d import seed_scenario
+
+    seed = seed_scenario()
+    moved = seed.replace({"mission.start[0]": 0.6, "vehicle": {"mass": 1.1}})
+    assert moved.mission.start == (0.6, 1.5)
+    assert moved.vehicle.mass == 1.1 and moved.vehicle.arm_length == seed.vehicle.arm_length
+    with pytest.raises(ScenarioError, match=r"^mission\.start: must have exactly 2 numbers"):
+        seed.replace({"mission.start[2]": 0.6})  # one past the end appends
+    with pytest.raises(ScenarioError, match=r"^mission\.start\[3\]: index out of range"):
+        seed.replace({"mission.start[3]": 0.6})

@@ -249,11 +249,12 @@ class Scenario(_Table):
         return _lists(data)
 
     def replace(self, changes: dict[str, Any]) -> Scenario:
-        """A new scenario with dotted fields changed (``{"control.position_kp": [0.3, 0.3]}``),
-        validated like a file."""
+        """A new scenario with dotted fields changed (``{"control.position_kp": [0.3, 0.3]}``,
+        ``{"mission.start[0]": 0.6}``), validated like a file; a table value is merged into
+        the table it replaces."""
         data = self.to_dict()
         for dotted, value in changes.items():
-            set_dotted(data, dotted, value)
+            set_path(data, parse_key(dotted), value)
         return Scenario.from_dict(data)
 
     def to_toml(self) -> str:
@@ -268,16 +269,62 @@ def _lists(value: Any) -> Any:
     return value
 
 
-def set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
-    """Set ``data["a"]["b"] = value`` for ``dotted == "a.b"``, creating tables as needed."""
-    keys = dotted.split(".")
-    node = data
-    for key in keys[:-1]:
-        child = node.setdefault(key, {})
-        if not isinstance(child, dict):
-            raise ScenarioError(f"{dotted}: '{key}' is not a table")
-        node = child
-    node[keys[-1]] = value
+_PART = re.compile(r"([A-Za-z0-9_-]+)((?:\[\d+\])*)")
+
+
+def parse_key(key: str, label: str = "") -> list[str | int]:
+    """``"obstacles[0].bounds"`` -> ``["obstacles", 0, "bounds"]``."""
+    parts: list[str | int] = []
+    for piece in key.split("."):
+        match = _PART.fullmatch(piece)
+        if match is None:
+            raise ScenarioError(
+                f"{label}{key!r}: not a field name like vehicle.mass or obstacles[0].bounds"
+            )
+        parts.append(match.group(1))
+        parts.extend(int(i) for i in re.findall(r"\[(\d+)\]", match.group(2)))
+    return parts
+
+
+def _merge(old: Any, new: Any) -> Any:
+    if isinstance(old, dict) and isinstance(new, dict):
+        merged = dict(old)
+        for k, v in new.items():
+            merged[k] = _merge(old.get(k), v)
+        return merged
+    return new
+
+
+def set_path(data: dict[str, Any], parts: list[str | int], value: Any, label: str = "") -> None:
+    """Set the field at ``parts`` in a nested scenario dict (a table value is merged)."""
+    node: Any = data
+    for i, part in enumerate(parts):
+        here = _dotted(tuple(parts[: i + 1]))
+        last = i == len(parts) - 1
+        if isinstance(part, int):
+            if not isinstance(node, list):
+                raise ScenarioError(
+                    f"{label}{here}: {_dotted(tuple(parts[:i]))} is {_kind(node)}, not an array"
+                )
+            if part > len(node) or (part == len(node) and not last):
+                raise ScenarioError(f"{label}{here}: index out of range ({len(node)} entries)")
+            if part == len(node):
+                node.append(value)  # one past the end appends
+                return
+        elif not isinstance(node, dict):
+            raise ScenarioError(
+                f"{label}{here}: {_dotted(tuple(parts[:i]))} is {_kind(node)}, not a table"
+            )
+        elif not last and part not in node:
+            node[part] = {}  # an unknown table: validation names it
+        if last:
+            node[part] = _merge(node[part] if _has(node, part) else None, value)
+            return
+        node = node[part]
+
+
+def _has(node: Any, part: str | int) -> bool:
+    return part in node if isinstance(node, dict) else part < len(node)
 
 
 # -- error messages ----------------------------------------------------------------------
