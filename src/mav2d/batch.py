@@ -35,7 +35,7 @@ from numba import njit, prange
 
 from . import engine as _engine
 from .control import Gains
-from .dynamics import Vehicle
+from .dynamics import Vehicle, rotor_positions
 from .engine import Settings, fly
 from .errors import ScenarioError
 from .flight import STATE_COLUMNS, Flight
@@ -511,16 +511,15 @@ def _footprint_clearances(x, y, theta, arm, arena, vertices, offsets) -> np.ndar
 
 @njit(cache=True)
 def _footprints(x: np.ndarray, y: np.ndarray, theta: np.ndarray, arm: np.ndarray) -> np.ndarray:
-    """(N, 2, 2) rotor-centre segments r -/+ l (cos, -sin), as consistency_problems draws
-    them (libm cos and sin, as math.cos and math.sin)."""
+    """(N, 2, 2) rotor-centre segments r -/+ l (cos, -sin), from the same
+    dynamics.rotor_positions that consistency_problems and the engine use."""
     out = np.empty((x.shape[0], 2, 2))
     for i in range(x.shape[0]):
-        cx = arm[i] * math.cos(theta[i])
-        cy = -arm[i] * math.sin(theta[i])
-        out[i, 0, 0] = x[i] - cx
-        out[i, 0, 1] = y[i] - cy
-        out[i, 1, 0] = x[i] + cx
-        out[i, 1, 1] = y[i] + cy
+        ax, ay, bx, by = rotor_positions(x[i], y[i], theta[i], arm[i])
+        out[i, 0, 0] = ax
+        out[i, 0, 1] = ay
+        out[i, 1, 0] = bx
+        out[i, 1, 1] = by
     return out
 
 

@@ -30,6 +30,7 @@ from pydantic import (
     model_validator,
 )
 
+from .dynamics import rotor_positions
 from .errors import ScenarioError
 from .planning_config import PlanningConfig
 
@@ -607,8 +608,8 @@ def consistency_problems(s: Scenario) -> list[str]:
     for j, point in enumerate(m.waypoints):
         place_problem(f"mission.waypoints[{j}]", point)
     theta = math.radians(m.initial_pitch_deg)
-    cx, cy = v.arm_length * math.cos(theta), -v.arm_length * math.sin(theta)
-    rotors = [(m.start[0] - cx, m.start[1] - cy), (m.start[0] + cx, m.start[1] + cy)]
+    ax, ay, bx, by = rotor_positions(m.start[0], m.start[1], theta, v.arm_length)
+    rotors = [(ax, ay), (bx, by)]
     footprint = LineString(rotors)
     shown = [[round(c, 6) for c in r] for r in rotors]
     if arena.contains(Point(m.start)):
